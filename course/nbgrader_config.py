@@ -1,0 +1,43 @@
+"""nbgrader configuration of the odometry course (the instructor's course root).
+
+Run nbgrader from this directory (``cd course``) or through the Makefile at the repository root.
+"""
+
+import os
+
+c = get_config()  # noqa: F821  (provided by nbgrader / traitlets)
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+c.CourseDirectory.course_id = os.environ.get("ODOLIB_COURSE_ID", "odometry")
+c.CourseDirectory.root = HERE
+# The nbgrader source lives in ../solutions, the generated release in ../exercises (committed).
+c.CourseDirectory.source_directory = "../solutions"
+c.CourseDirectory.release_directory = "../exercises"
+# The gradebook stores hidden test source in plain text: it stays in course/ and is git-ignored.
+c.CourseDirectory.db_url = os.environ.get(
+    "NBGRADER_DB_URL", "sqlite:///" + os.path.join(HERE, "gradebook.db"))
+
+# The exchange (for release_assignment / collect on a shared machine or JupyterHub).
+c.Exchange.root = os.environ.get("NBGRADER_EXCHANGE", os.path.join(HERE, "exchange"))
+
+# Students of the class. Add yours here or with `nbgrader db student add`.
+c.CourseDirectory.ignore = [".ipynb_checkpoints", "*.pyc", "__pycache__", "feedback"]
+
+# Generated stub of every solution region (keeps the typed signature and docstring above it).
+c.ClearSolutions.code_stub = {"python": "# YOUR CODE HERE\nraise NotImplementedError()"}
+c.ClearSolutions.text_stub = "YOUR ANSWER HERE"
+
+# Each cell of a submission gets at most this many seconds when autograded; the checks have
+# their own, shorter limits, so one endless loop costs one test cell, not the notebook.
+c.ExecutePreprocessor.timeout = int(os.environ.get("ODOLIB_CELL_TIMEOUT", "180"))
+c.Execute.timeout = int(os.environ.get("ODOLIB_CELL_TIMEOUT", "180"))
+c.Execute.interrupt_on_timeout = True
+
+# Feedback never shows hidden test source or tracebacks (see odolib/grading/feedback.py).
+c.GenerateFeedback.preprocessors = [
+    "nbgrader.preprocessors.GetGrades",
+    "nbgrader.preprocessors.ClearHiddenTests",
+    "odolib.grading.feedback.StripTracebacks",
+    "nbconvert.preprocessors.CSSHTMLHeaderPreprocessor",
+]
