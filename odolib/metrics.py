@@ -2,6 +2,15 @@
 
 Definitions follow Sturm et al., "A Benchmark for the Evaluation of RGB-D SLAM Systems"
 (IROS 2012) and evo's ``metrics.py``; the KITTI drift follows Geiger et al. (CVPR 2012).
+
+* :func:`relative_pose_error` -- translation RPE over every (i, i+delta) pair (graded in m00).
+* :func:`ate` -- absolute trajectory error after an alignment (none / se3 / sim3 / origin).
+* :func:`rpe` -- relative pose error, translation [m] and rotation [rad], delta in frames or m.
+* :func:`kitti_drift` -- the KITTI devkit's relative translation [%] and rotation [deg/m] error.
+
+All of them compare pose i of the ground truth with pose i of the estimate: associate the
+timestamps first (:func:`odolib.trajectory.associate`, or :func:`odolib.evaluation.evaluate`).
+Rotation errors are in radians; the result objects offer degrees where they print.
 """
 
 from __future__ import annotations

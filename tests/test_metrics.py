@@ -98,6 +98,16 @@ def test_ate_agrees_with_evo(pair, align):
     close(np.linalg.norm(ours.aligned[:, :3, 3] - gt.positions, axis=1), ours.errors)
 
 
+def test_ate_se3_agrees_with_kiss_icp(pair):
+    """KISS-ICP's absolute_trajectory_error: Eigen's Umeyama, then RMSE of the rotation angle
+    [rad] and of the translation of inv(aligned est) gt [m], returned as float32 (rot, trans)."""
+    gt, est = pair
+    ours = ate(gt, est, "se3")
+    rot_kiss, trans_kiss = kiss_metrics.absolute_trajectory_error(list(gt.poses), list(est.poses))
+    assert np.float32(ours.rmse) == np.float32(trans_kiss)
+    assert np.float32(ours.rot.rmse) == np.float32(rot_kiss)
+
+
 def test_ate_of_a_shifted_copy():
     gt, _ = drive(200, seed=1)
     shift = se3(rot_z(0.3), [5.0, -2.0, 1.0])
