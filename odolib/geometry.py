@@ -259,24 +259,23 @@ def so3_exp(phi) -> np.ndarray:
 def so3_log(R) -> np.ndarray:
     """Axis-angle vector ``phi`` (|phi| in [0, pi]) of a rotation matrix; the inverse of so3_exp.
 
-    ``θ = arccos((trace R - 1)/2)`` and ``φ = θ/(2 sin θ) (R - Rᵀ)^∨``; near θ = π the axis is
-    taken from the diagonal of ``(R + I)/2 = a aᵀ`` instead, where the first formula loses precision.
+    With ``w = (R - Rᵀ)^∨ = 2 sin(θ) a``: ``θ = atan2(|w|/2, (trace R - 1)/2)`` (precise at every
+    angle) and ``φ = θ/(2 sin θ) w``. Near θ = π, where sin θ -> 0, the axis comes from the symmetric
+    part instead: ``(R + Rᵀ)/2 = cos θ I + (1 - cos θ) a aᵀ``, its sign from w.
     """
     R = as_rotation("R", R, tol=1e-6)
-    cos_t = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    theta = np.arccos(cos_t)
     w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    cos_t = (np.trace(R) - 1.0) / 2.0
+    theta = np.arctan2(np.linalg.norm(w) / 2.0, cos_t)
     if theta < 1e-6:
-        return 0.5 * w  # first order: R ≈ I + [φ]x
-    if np.pi - theta < 1e-4:
-        B = (R + np.eye(3)) / 2.0
-        k = int(np.argmax(np.diag(B)))
-        a = B[:, k] / np.sqrt(max(B[k, k], _EPS))
+        return 0.5 * (1.0 + theta**2 / 6.0) * w  # θ/(2 sin θ) ≈ (1 + θ²/6)/2
+    if np.pi - theta < 1e-3:
+        M = ((R + R.T) / 2.0 - cos_t * np.eye(3)) / (1.0 - cos_t)
+        k = int(np.argmax(np.diag(M)))
+        a = M[:, k] / np.sqrt(max(M[k, k], _EPS))
         a /= np.linalg.norm(a)
         if a @ w < 0:
             a = -a
-        # refine theta from the antisymmetric part: |w| = 2 sin(theta)
-        theta = np.pi - np.arcsin(min(np.linalg.norm(w) / 2.0, 1.0))
         return theta * a
     return theta / (2.0 * np.sin(theta)) * w
 
@@ -310,9 +309,14 @@ def se3_log(T) -> np.ndarray:
 
 
 def rotation_angle(R) -> float:
-    """Geodesic angle [rad] of a rotation, in [0, pi]: ``arccos((trace R - 1) / 2)``."""
+    """Geodesic angle [rad] of a rotation, in [0, pi].
+
+    ``atan2(|(R - Rᵀ)^∨| / 2, (trace R - 1) / 2)``: the same as ``arccos((trace R - 1) / 2)`` but
+    precise for small angles too, where the arccos of a number near 1 loses half the digits.
+    """
     R = as_array("R", R, shape=(3, 3))
-    return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    return float(np.arctan2(np.linalg.norm(w) / 2.0, (np.trace(R) - 1.0) / 2.0))
 
 
 def project_to_so3(M) -> np.ndarray:

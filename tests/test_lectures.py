@@ -1,0 +1,27 @@
+"""Every lecture runs headless, top to bottom, from a fresh kernel, within its budget.
+
+The budget is stated in the notebook's metadata (``"course": {"budget_seconds": ...}``; default
+120 s). The executed notebook goes into the shared execution cache, so the book build reuses it.
+"""
+
+from __future__ import annotations
+
+import nbformat
+import pytest
+
+from ._nbexec import execute
+from .conftest import LECTURES, REPO
+
+pytestmark = pytest.mark.notebook
+
+
+@pytest.mark.parametrize("path", LECTURES, ids=lambda p: p.stem)
+def test_lecture_executes_within_budget(path):
+    budget = float(nbformat.read(path, as_version=4).metadata.get("course", {}).get("budget_seconds", 120))
+    result = execute(path, timeout=int(budget * 2) + 60)
+    print(f"\n[lecture] {path.stem}: {result.seconds:.1f} s (budget {budget:.0f} s)")
+    assert result.error is None, f"{path.relative_to(REPO)} failed:\n{result.error[-4000:]}"
+    assert result.seconds <= budget, f"{path.stem} took {result.seconds:.0f} s, budget {budget:.0f} s"
+    errors = [o for c in result.notebook.cells if c.cell_type == "code" for o in c.outputs
+              if o.get("output_type") == "stream" and o.get("name") == "stderr" and "Traceback" in o.get("text", "")]
+    assert not errors, "a cell printed a traceback on stderr"
