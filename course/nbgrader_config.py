@@ -21,6 +21,13 @@ c.CourseDirectory.db_url = os.environ.get(
 # The exchange (for release_assignment / collect on a shared machine or JupyterHub).
 c.Exchange.root = os.environ.get("NBGRADER_EXCHANGE", os.path.join(HERE, "exchange"))
 
+# zip_collect (submissions downloaded from an LMS as a zip): the file name must tell the student id
+# and the notebook (the expression is matched against the full path). Default: "<student_id>_<notebook>.ipynb", e.g. "alice_m00_foundations.ipynb".
+# For Moodle/Canvas/Blackboard names, adapt this regular expression (see course/README.md).
+c.ZipCollectApp.collector_plugin = "nbgrader.plugins.zipcollect.FileNameCollectorPlugin"
+c.FileNameCollectorPlugin.named_regexp = os.environ.get(
+    "ODOLIB_ZIP_REGEXP", r".*[/\\](?P<student_id>[^_/\\]+)_(?P<file_id>m\d\d_\w+\.ipynb)$")
+
 # Students of the class. Add yours here or with `nbgrader db student add`.
 c.CourseDirectory.ignore = [".ipynb_checkpoints", "*.pyc", "__pycache__", "feedback"]
 

@@ -1,0 +1,68 @@
+# The course's commands. `make lab` and `make test` each do all set-up from a fresh clone.
+# Without make, see "Manual setup" in README.md.
+
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(CURDIR)/$(VENV)/bin
+JOBS ?= 2
+ASSIGNMENT ?=
+LAB_ARGS ?=
+PYTEST_ARGS ?=
+
+# nbgrader runs `alembic`, and notebooks find the venv's tools, through PATH.
+export PATH := $(BIN):$(PATH)
+# The simulator's sequences are generated on first use into this cache (git-ignored).
+export ODOLIB_DATA ?= $(CURDIR)/.odolib-data
+export MPLBACKEND ?= Agg
+
+# Jupyter refuses to run as root unless told; CI and containers run as root.
+ALLOW_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root,)
+
+STAMP := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
+
+.PHONY: setup lab test test-fast release autograde feedback clean help
+
+help:
+	@echo "make lab        open JupyterLab on the course (sets up .venv on first use)"
+	@echo "make test       run every test: library, data, notebooks, nbgrader pipeline"
+	@echo "make test-fast  the tests that execute no notebook (a quick check while editing)"
+	@echo "make release    regenerate exercises/ from solutions/ with nbgrader"
+	@echo "make autograde ASSIGNMENT=m00_foundations   grade course/submitted/*/ASSIGNMENT"
+	@echo "make feedback  ASSIGNMENT=m00_foundations   HTML feedback into course/feedback/"
+	@echo "make clean      remove build and test artifacts (keeps .venv, the gradebook, submissions)"
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade pip
+	$(BIN)/python -m pip install -e '.[test]'
+	rm -f $(VENV)/.installed-*
+	touch $@
+
+setup: $(STAMP)
+
+lab: setup
+	$(BIN)/jupyter lab --ServerApp.root_dir=$(CURDIR) $(ALLOW_ROOT) $(LAB_ARGS)
+
+test: setup
+	$(BIN)/python -m pytest -n $(JOBS) --dist loadgroup --durations=15 $(PYTEST_ARGS)
+
+test-fast: setup
+	$(BIN)/python -m pytest -n $(JOBS) -m "not notebook" $(PYTEST_ARGS)
+
+release: setup
+	cd course && for a in $$(ls ../solutions); do \
+	  $(BIN)/nbgrader generate_assignment $$a --force || exit 1; done
+
+autograde: setup
+	@test -n "$(ASSIGNMENT)" || { echo "usage: make autograde ASSIGNMENT=m00_foundations"; exit 2; }
+	cd course && $(BIN)/nbgrader autograde $(ASSIGNMENT)
+
+feedback: setup
+	@test -n "$(ASSIGNMENT)" || { echo "usage: make feedback ASSIGNMENT=m00_foundations"; exit 2; }
+	cd course && $(BIN)/nbgrader generate_feedback $(ASSIGNMENT)
+
+clean:
+	rm -rf _build test-artifacts .pytest_cache .hypothesis
+	find . -name __pycache__ -prune -not -path "./$(VENV)/*" -exec rm -rf {} +
+	find . -name .ipynb_checkpoints -prune -not -path "./$(VENV)/*" -exec rm -rf {} +
