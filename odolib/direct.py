@@ -248,19 +248,26 @@ class _Level:
             sub[::stride, ::stride] = True
             ok &= sub
         vv, uu = np.nonzero(ok)
-        z = D_ref[vv, uu].astype(np.float64)
-        fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-        x = (uu - cx) / fx * z
-        y = (vv - cy) / fy * z
-        self.X = np.column_stack([x, y, z])          # float64 here, float32 below
+        z = D_ref[vv, uu].astype(np.float32)
+        fx, fy, cx, cy = (np.float32(v) for v in (K[0, 0], K[1, 1], K[0, 2], K[1, 2]))
+        x = (uu.astype(np.float32) - cx) * (z / fx)
+        y = (vv.astype(np.float32) - cy) * (z / fy)
+        n = len(z)
+        self.X = np.empty((n, 3), np.float32)
+        self.X[:, 0], self.X[:, 1], self.X[:, 2] = x, y, z
         self.I = I_ref[vv, uu].astype(np.float32)
-        gxs = gx[vv, uu].astype(np.float64) * fx
-        gys = gy[vv, uu].astype(np.float64) * fy
-        iz = 1.0 / z
-        J_rho = np.column_stack([gxs * iz, gys * iz, -(gxs * x + gys * y) * iz * iz])
-        J_phi = np.cross(self.X, J_rho)                       # -J_rho [X]x, eq. (2)
-        self.J = np.hstack([J_rho, J_phi]).astype(np.float32)
-        self.X = self.X.astype(np.float32)
+        gxs = gx[vv, uu] * fx
+        gys = gy[vv, uu] * fy
+        iz = np.float32(1.0) / z
+        # J_rho = [gx fx / z, gy fy / z, -(gx fx x + gy fy y) / z^2]; J_phi = X x J_rho, i.e.
+        # -J_rho [X]x (eq. 2)
+        j0, j1 = gxs * iz, gys * iz
+        j2 = -(j0 * x + j1 * y) * iz
+        self.J = np.empty((n, 6), np.float32)
+        self.J[:, 0], self.J[:, 1], self.J[:, 2] = j0, j1, j2
+        self.J[:, 3] = y * j2 - z * j1
+        self.J[:, 4] = z * j0 - x * j2
+        self.J[:, 5] = x * j1 - y * j0
         self.K = K
         self.shape = (H, W)
 
@@ -375,7 +382,7 @@ def direct_align(I_ref, D_ref, I_cur, K, T_init=None, levels: int = 3, *,
         w, sigma = _weights(r, weights, nu) if len(r) >= min_pixels else (None, sigma)
         cost = _robust_cost(r, weights, sigma, nu) if w is not None else 0.0
         while it < max_iterations and w is not None:
-            J = data.J[idx]
+            J = data.J if len(idx) == len(data.J) else data.J[idx]
             Jw = J * w[:, None]
             Hm = (Jw.T @ J).astype(np.float64)
             g = (Jw.T @ r).astype(np.float64)

@@ -1,6 +1,7 @@
 """The RGB-D renderer: exact depth of planes, exact projection, texture mapping, z-buffer,
 near-plane clipping, sensor effects (noise, exposure, blur, distortion) and bad input."""
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import cv2
@@ -15,7 +16,7 @@ from odolib.sim.textures import make_texture
 from odolib.sim.world import Box, Cylinder
 
 CAM = PinholeCamera(300.0, 300.0, 159.5, 119.5, 320, 240)
-EXACT = RenderOptions(noise=False, depth_min=0.01, depth_max=100.0)
+EXACT = RenderOptions(noise=False, depth_min=0.01, depth_max=100.0, optical_blur=0.0)
 
 
 def _look_from(position, yaw=0.0, pitch=0.0, roll=0.0):
@@ -156,7 +157,7 @@ def test_deterministic_and_seeded_noise():
 
 def test_noise_levels_match_the_models():
     T = _look_from([0.0, 0.0, 0.0])
-    opt = RenderOptions(depth_max=10.0)
+    opt = RenderOptions(depth_max=10.0, optical_blur=0.0)
     _, d_exact = render_rgbd(_wall(2.5, "low_texture_sand"), T, CAM, EXACT)
     rgb_n, d_noisy = render_rgbd(_wall(2.5, "low_texture_sand"), T, CAM, opt, rng=1)
     err = (d_noisy - d_exact)[d_noisy > 0]
@@ -211,8 +212,7 @@ def test_lens_distortion_moves_pixels_as_the_model_says():
     assert (got > 0).mean() > 0.99
     # nearest-neighbour remap of depth: within the depth change of half a pixel
     np.testing.assert_allclose(got[got > 0], z[got > 0], rtol=2e-3)
-    _, depth_ideal = render_rgbd(_wall(), T, cam, RenderOptions(noise=False, distortion=False,
-                                                                 depth_min=0.01))
+    _, depth_ideal = render_rgbd(_wall(), T, cam, replace(EXACT, distortion=False))
     assert not np.allclose(depth_ideal, depth, rtol=1e-3)
 
 

@@ -17,8 +17,9 @@ The pipeline of ``RgbdRenderer.render`` reads as its steps:
    centre of the facet's visible box, OpenGL's rule), with ``BORDER_WRAP`` tiling;
 5. *shade*: albedo x (ambient + diffuse max(0, n.l)) with a light fixed in the world, so a surface
    point has the same brightness from every camera pose (brightness constancy);
-6. *sensor*: exposure gain/bias, image noise (read + shot), lens distortion (remap of an ideal
-   image rendered on a larger canvas), depth range limits, Kinect-like depth noise and dropout.
+6. *sensor*: lens distortion (remap of an ideal image rendered on a larger canvas), optical
+   blur (Gaussian PSF), exposure gain/bias, image noise (read + shot), depth range limits,
+   Kinect-like depth noise and dropout.
 
 Worlds come from ``odolib.sim.world`` (boxes, cylinders, terrain); ``world_facets`` converts them
 to planar convex facets (6 quads per box, a prism of quads plus two caps per cylinder, a grid of
@@ -346,6 +347,10 @@ class RenderOptions:
     depth_dropout: fraction of valid depth pixels randomly set to 0 (missing), when noise is on.
     depth_min, depth_max: valid depth range [m]; outside it depth is 0 (the colour stays).
     gain, bias: exposure: ``I' = gain I + bias`` before noise and clipping [-, grey levels].
+    optical_blur: standard deviation of the Gaussian point-spread function of the lens and
+        sensor [px] (0 = none). Real RGB-D colour images are soft (sigma ~0.5-1 px); without
+        it the rendered textures reach the Nyquist limit and bilinear interpolation errors
+        dominate photometric residuals.
     distortion: apply the camera's plumb-bob distortion (if it has coefficients).
     trilinear: blend the two nearest mip-map levels (smoother, about 2x slower).
     low_texture: draw every surface with the ``low_texture_sand`` material.
@@ -363,6 +368,7 @@ class RenderOptions:
     depth_max: float = 8.0
     gain: float = 1.0
     bias: float = 0.0
+    optical_blur: float = 0.7
     distortion: bool = True
     trilinear: bool = False
     low_texture: bool = False
@@ -375,7 +381,7 @@ class RenderOptions:
 
     def __post_init__(self):
         for name in ("image_noise_std", "image_noise_shot", "depth_noise_scale", "depth_dropout",
-                     "depth_min", "ambient", "diffuse", "near"):
+                     "depth_min", "ambient", "diffuse", "near", "optical_blur"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)!r}")
         if not self.depth_max > self.depth_min:
@@ -426,6 +432,12 @@ class _CompiledScene:
             cs = tau * (D[0, 0] * f.axis_u + D[1, 0] * f.axis_v)
             ct = tau * (D[0, 1] * f.axis_u + D[1, 1] * f.axis_v)
             self.tex_M.append(np.column_stack([cs, ct, o]))
+        self.tex_M = np.array(self.tex_M)                       # (M,3,3)
+        kmax = max(len(v) for v in verts)
+        self.nverts = np.array([len(v) for v in verts])
+        self.verts_padded = np.array([np.vstack([v, np.repeat(v[-1:], kmax - len(v), axis=0)])
+                                      for v in verts])          # (M,kmax,3), last vertex repeated
+        self.tex_of = [textures[f.material] for f in facets]
 
 
 def _clip_near(P: np.ndarray, near: float) -> np.ndarray:
@@ -596,64 +608,85 @@ class RgbdRenderer:
         rgb[:] = np.asarray(opt.background, np.uint8)
         invz = np.zeros((H, W), np.float32)
         K, Kinv = self._K, self._Kinv
-        for i in self._visible(T_c_w):
-            Pc = s.verts[i] @ R.T + t
-            Pc = _clip_near(Pc, opt.near)
-            if len(Pc) < 3:
+        vis = self._visible(T_c_w)
+        if len(vis) == 0:
+            return rgb, invz
+        # per-facet geometry of all visible facets at once
+        Pc = s.verts_padded[vis] @ R.T + t                            # (n,k,3) camera frame
+        clip = (Pc[:, :, 2] < opt.near).any(axis=1)
+        z = np.where(clip[:, None], 1.0, Pc[:, :, 2])
+        uv_all = (Pc @ K.T)[:, :, :2] / z[:, :, None]
+        n_c = s.normals[vis] @ R.T
+        d_c = np.einsum("ij,ij->i", n_c, s.origins[vis] @ R.T + t)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            abc = (n_c @ Kinv) / d_c[:, None]                          # 1/z = a u + b v + c
+        M = R @ s.tex_M[vis]                                          # (n,3,3)
+        M[:, :, 2] += t
+        Hm = K @ M                                                    # texel -> pixel
+        ok = np.abs(d_c) > 1e-9
+        G0 = np.zeros_like(Hm)
+        G0[ok] = np.linalg.inv(Hm[ok])                                # pixel -> texel
+        shade = s.shade[vis]
+        for j, i in enumerate(vis):
+            if not ok[j]:
                 continue
-            uvw = Pc @ K.T
-            uv = uvw[:, :2] / uvw[:, 2:3]
-            x0 = max(int(np.floor(uv[:, 0].min())), 0)
-            x1 = min(int(np.ceil(uv[:, 0].max())) + 1, W)
-            y0 = max(int(np.floor(uv[:, 1].min())), 0)
-            y1 = min(int(np.ceil(uv[:, 1].max())) + 1, H)
+            if clip[j]:
+                P = _clip_near(Pc[j, : s.nverts[i]], opt.near)
+                if len(P) < 3:
+                    continue
+                uvw = P @ K.T
+                uv = uvw[:, :2] / uvw[:, 2:3]
+            else:
+                uv = uv_all[j, : s.nverts[i]]
+            x0 = max(int(math.floor(uv[:, 0].min())), 0)
+            x1 = min(int(math.ceil(uv[:, 0].max())) + 1, W)
+            y0 = max(int(math.floor(uv[:, 1].min())), 0)
+            y1 = min(int(math.ceil(uv[:, 1].max())) + 1, H)
             if x1 <= x0 or y1 <= y0:
                 continue
-            # exact inverse depth of the plane n_c.X = d_c at every pixel centre of the box
-            n_c = R @ s.normals[i]
-            d_c = n_c @ (R @ s.origins[i] + t)
-            if abs(d_c) < 1e-9:
-                continue
-            a, b, cc = (n_c @ Kinv) / d_c
+            a, b, cc = abc[j]
+            # exact inverse depth of the plane at every pixel centre of the box
             iz = cv2.addWeighted(self._U[y0:y1, x0:x1], float(a), self._V[y0:y1, x0:x1], float(b),
                                  float(cc))
             mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
-            pts = np.round((uv - [x0, y0]) * 16.0).astype(np.int32)
-            cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
+            cv2.fillConvexPoly(mask, np.round((uv - (x0, y0)) * 16.0).astype(np.int32), 255,
+                               lineType=cv2.LINE_8, shift=4)
             # z-test (the buffer holds 0 = nothing yet, so iz > buffer also means iz > 0)
             m = cv2.bitwise_and(cv2.compare(iz, invz[y0:y1, x0:x1], cv2.CMP_GT), mask)
             bx, by, bw, bh = cv2.boundingRect(m)
-            if bw == 0 or bh == 0:
+            if bw == 0:
                 continue
-            m = m[by:by + bh, bx:bx + bw]
             X0, Y0 = x0 + bx, y0 + by
-            # texture: homography texel -> pixel, mip level by the texel footprint
-            M = s.tex_M[i]
-            Hm = K @ np.column_stack([R @ M[:, 0], R @ M[:, 1], R @ M[:, 2] + t])
-            tex = s.textures[s.facets[i].material]
-            warped = self._warp(tex, Hm, X0, Y0, bw, bh, opt.trilinear)
-            shaded = cv2.convertScaleAbs(warped, alpha=float(s.shade[i]))
+            G = G0[j].copy()                                          # box pixel -> texel
+            G[:, 2] += G[:, 0] * X0 + G[:, 1] * Y0
+            warped = self._warp(s.tex_of[i], G, bw, bh, opt.trilinear)
+            shaded = cv2.convertScaleAbs(warped, alpha=float(shade[j]))
+            m = m[by:by + bh, bx:bx + bw]
             cv2.copyTo(shaded, m, rgb[Y0:Y0 + bh, X0:X0 + bw])
             cv2.copyTo(iz[by:by + bh, bx:bx + bw], m, invz[Y0:Y0 + bh, X0:X0 + bw])
         return rgb, invz
 
     @staticmethod
-    def _warp(tex: Texture, Hm, X0, Y0, bw, bh, trilinear) -> np.ndarray:
-        T_off = np.array([[1.0, 0.0, -X0], [0.0, 1.0, -Y0], [0.0, 0.0, 1.0]])
-        G = np.linalg.inv(T_off @ Hm)          # box pixel -> level-0 texel
+    def _warp(tex: Texture, G: np.ndarray, bw: int, bh: int, trilinear: bool) -> np.ndarray:
+        """Texture of a facet over its visible box; G maps box pixels to level-0 texels."""
         # texels per pixel at the centre of the visible box, OpenGL's rule: the longer of the
         # two texel-space derivative vectors d(s,t)/dx and d(s,t)/dy
-        p = np.array([0.5 * (bw - 1), 0.5 * (bh - 1), 1.0])
-        q = G @ p
-        J = (G[:2, :2] * q[2] - np.outer(q[:2], G[2, :2])) / (q[2] * q[2])
-        rho = float(max(np.hypot(J[0, 0], J[1, 0]), np.hypot(J[0, 1], J[1, 1])))
+        (g00, g01, g02), (g10, g11, g12), (g20, g21, g22) = G.tolist()
+        px, py = 0.5 * (bw - 1), 0.5 * (bh - 1)
+        q0, q1, q2 = g00 * px + g01 * py + g02, g10 * px + g11 * py + g12, g20 * px + g21 * py + g22
+        iq = 1.0 / (q2 * q2)
+        rho = max(math.hypot(g00 * q2 - q0 * g20, g10 * q2 - q1 * g20),
+                  math.hypot(g01 * q2 - q0 * g21, g11 * q2 - q1 * g21)) * iq
         lam = min(math.log2(rho) if rho > 1 else 0.0, len(tex.levels) - 1)
 
         def level(L: int) -> np.ndarray:
-            sc = 2.0 ** L
-            A_inv = np.array([[1 / sc, 0.0, -(sc - 1) / (2 * sc)], [0.0, 1 / sc, -(sc - 1) / (2 * sc)],
-                              [0.0, 0.0, 1.0]])      # level-0 texel -> level-L texel
-            return cv2.warpPerspective(tex.levels[L], A_inv @ G, (bw, bh),
+            if L == 0:
+                A = G
+            else:                                    # level-0 texel -> level-L texel
+                sc = 2.0 ** L
+                A = np.array([[1 / sc, 0.0, -(sc - 1) / (2 * sc)], [0.0, 1 / sc, -(sc - 1) / (2 * sc)],
+                              [0.0, 0.0, 1.0]]) @ G
+            return cv2.warpPerspective(tex.levels[L], A, (bw, bh),
                                        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                        borderMode=cv2.BORDER_WRAP)
 
@@ -668,6 +701,8 @@ class RgbdRenderer:
     def _sensor(self, img: np.ndarray, z: np.ndarray, gain: float, bias: float,
                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         opt = self.options
+        if opt.optical_blur > 0:
+            img = cv2.GaussianBlur(img, (0, 0), opt.optical_blur, borderType=cv2.BORDER_REPLICATE)
         if gain != 1.0 or bias != 0.0:
             img = img * np.float32(gain) + np.float32(bias)
         if opt.noise and (opt.image_noise_std > 0 or opt.image_noise_shot > 0):
