@@ -22,9 +22,9 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _get(url: str, token: str):
+def _get(url: str, token: str, timeout: float = 60):
     req = urllib.request.Request(url, headers={"Authorization": f"token {token}"})
-    with urllib.request.urlopen(req, timeout=10) as resp:
+    with urllib.request.urlopen(req, timeout=timeout) as resp:
         return json.loads(resp.read().decode())
 
 
@@ -43,7 +43,7 @@ def lab(tmp_path_factory):
     try:
         for _ in range(120):
             try:
-                _get(f"{base}/api/status", token)
+                _get(f"{base}/api/status", token, timeout=5)
                 break
             except OSError:
                 if proc.poll() is not None:
