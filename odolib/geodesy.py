@@ -1,0 +1,146 @@
+"""Geodetic coordinates on the WGS-84 ellipsoid, Earth-centred Earth-fixed (ECEF) and local
+East-North-Up (ENU) frames: what turns GNSS fixes into metres (module m01).
+
+Conventions: latitude and longitude in **degrees** (the only place of the course with degrees,
+because that is how GNSS receivers and files report them), heights in metres above the WGS-84
+ellipsoid (not above mean sea level), ECEF and ENU in metres. Every function is vectorised:
+scalars or arrays of one shape in, arrays out (``(N,3)`` for stacked coordinates).
+
+WGS-84 (NIMA TR8350.2, 3rd ed., 2000): semi-major axis ``a = 6378137 m``, flattening
+``f = 1/298.257223563``, first eccentricity squared ``e^2 = f (2 - f)``.
+
+* geodetic -> ECEF (e.g. Hofmann-Wellenhof et al., *GNSS*, 2008, eq. 5.11): with the prime
+  vertical radius ``N(phi) = a / sqrt(1 - e^2 sin^2 phi)``::
+
+      X = (N + h) cos phi cos lambda,  Y = (N + h) cos phi sin lambda,  Z = (N (1 - e^2) + h) sin phi
+
+* ECEF -> geodetic: Bowring's (1976) closed-form start and two fixed-point refinements of the
+  latitude, which is below 1e-9 m anywhere near the Earth's surface.
+* ECEF -> ENU at a reference point (phi0, lambda0) with ECEF position ``r0``::
+
+      [e, n, u]^T = R (r - r0),  R = [[-sin l0,           cos l0,          0     ],
+                                      [-sin p0 cos l0, -sin p0 sin l0,  cos p0],
+                                      [ cos p0 cos l0,  cos p0 sin l0,  sin p0]]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .validation import as_array
+
+__all__ = [
+    "WGS84_A", "WGS84_F", "WGS84_E2",
+    "geodetic_to_ecef", "ecef_to_geodetic", "ecef_to_enu", "enu_to_ecef",
+    "geodetic_to_enu", "enu_to_geodetic",
+]
+
+WGS84_A = 6378137.0
+WGS84_F = 1.0 / 298.257223563
+WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
+_B = WGS84_A * (1.0 - WGS84_F)
+_EP2 = WGS84_E2 / (1.0 - WGS84_E2)  # second eccentricity squared
+
+
+def _broadcast(**named) -> list[np.ndarray]:
+    arrs = [as_array(k, v) for k, v in named.items()]
+    try:
+        return list(np.broadcast_arrays(*arrs))
+    except ValueError:
+        shapes = ", ".join(f"{k} {np.shape(v)}" for k, v in zip(named, arrs))
+        raise ValueError(f"mismatched shapes: {shapes}; they must broadcast together") from None
+
+
+def _check_lat(name: str, lat: np.ndarray) -> None:
+    if np.any(np.abs(lat) > 90.0):
+        bad = float(lat.flat[int(np.argmax(np.abs(lat) > 90.0))])
+        raise ValueError(f"{name}: latitudes must lie in [-90, 90] degrees, got {bad!r}")
+
+
+def _rotation_ecef_to_enu(lat0: np.ndarray, lon0: np.ndarray) -> np.ndarray:
+    p, l = np.radians(lat0), np.radians(lon0)
+    sp, cp, sl, cl = np.sin(p), np.cos(p), np.sin(l), np.cos(l)
+    zero = np.zeros_like(p)
+    return np.stack([np.stack([-sl, cl, zero], -1),
+                     np.stack([-sp * cl, -sp * sl, cp], -1),
+                     np.stack([cp * cl, cp * sl, sp], -1)], -2)
+
+
+def geodetic_to_ecef(lat, lon, alt) -> np.ndarray:
+    """ECEF coordinates [m], shape ``broadcast(lat, lon, alt).shape + (3,)``.
+
+    lat, lon: geodetic latitude and longitude [deg]; alt: height above the WGS-84 ellipsoid [m].
+    """
+    lat, lon, alt = _broadcast(lat=lat, lon=lon, alt=alt)
+    _check_lat("lat", lat)
+    p, l = np.radians(lat), np.radians(lon)
+    sp = np.sin(p)
+    N = WGS84_A / np.sqrt(1.0 - WGS84_E2 * sp * sp)
+    return np.stack([(N + alt) * np.cos(p) * np.cos(l),
+                     (N + alt) * np.cos(p) * np.sin(l),
+                     (N * (1.0 - WGS84_E2) + alt) * sp], axis=-1)
+
+
+def ecef_to_geodetic(xyz) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lat [deg], lon [deg], alt [m]) of ECEF points ``xyz`` (..., 3) [m]."""
+    xyz = as_array("xyz", xyz)
+    if xyz.shape[-1:] != (3,):
+        raise ValueError(f"xyz: expected ECEF coordinates of shape (..., 3), got {xyz.shape}")
+    x, y, z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
+    lon = np.arctan2(y, x)
+    p = np.hypot(x, y)
+    # Bowring (1976): parametric latitude start, then refine phi with N(phi).
+    beta = np.arctan2(z * WGS84_A, p * _B)
+    phi = np.arctan2(z + _EP2 * _B * np.sin(beta) ** 3, p - WGS84_E2 * WGS84_A * np.cos(beta) ** 3)
+    for _ in range(2):
+        beta = np.arctan2((1.0 - WGS84_F) * np.sin(phi), np.cos(phi))
+        phi = np.arctan2(z + _EP2 * _B * np.sin(beta) ** 3, p - WGS84_E2 * WGS84_A * np.cos(beta) ** 3)
+    sp, cp = np.sin(phi), np.cos(phi)
+    N = WGS84_A / np.sqrt(1.0 - WGS84_E2 * sp * sp)
+    # height: stable formula valid at all latitudes (Bowring 1985)
+    alt = p * cp + z * sp - WGS84_A * WGS84_A / N
+    return np.degrees(phi), np.degrees(lon), alt
+
+
+def ecef_to_enu(xyz, lat0, lon0, alt0) -> np.ndarray:
+    """ENU coordinates [m] (..., 3) of ECEF points ``xyz`` (..., 3) relative to the reference
+    point (lat0, lon0 [deg], alt0 [m above the ellipsoid])."""
+    xyz = as_array("xyz", xyz)
+    if xyz.shape[-1:] != (3,):
+        raise ValueError(f"xyz: expected ECEF coordinates of shape (..., 3), got {xyz.shape}")
+    lat0, lon0, alt0 = (float(as_array(k, v, shape=())) for k, v in
+                        (("lat0", lat0), ("lon0", lon0), ("alt0", alt0)))
+    _check_lat("lat0", np.asarray(lat0))
+    r0 = geodetic_to_ecef(lat0, lon0, alt0)
+    R = _rotation_ecef_to_enu(np.asarray(lat0), np.asarray(lon0))
+    return (xyz - r0) @ R.T
+
+
+def enu_to_ecef(enu, lat0, lon0, alt0) -> np.ndarray:
+    """ECEF coordinates [m] (..., 3) of ENU points ``enu`` (..., 3) [m] relative to
+    (lat0, lon0 [deg], alt0 [m])."""
+    enu = as_array("enu", enu)
+    if enu.shape[-1:] != (3,):
+        raise ValueError(f"enu: expected ENU coordinates of shape (..., 3), got {enu.shape}")
+    lat0, lon0, alt0 = (float(as_array(k, v, shape=())) for k, v in
+                        (("lat0", lat0), ("lon0", lon0), ("alt0", alt0)))
+    _check_lat("lat0", np.asarray(lat0))
+    r0 = geodetic_to_ecef(lat0, lon0, alt0)
+    R = _rotation_ecef_to_enu(np.asarray(lat0), np.asarray(lon0))
+    return enu @ R + r0
+
+
+def geodetic_to_enu(lat, lon, alt, lat0, lon0, alt0) -> np.ndarray:
+    """ENU coordinates (N,3) [m] of geodetic points relative to a reference point.
+
+    lat, lon: (N,) or scalar latitudes and longitudes [deg]; alt: heights above the WGS-84
+    ellipsoid [m]; lat0, lon0 [deg], alt0 [m]: the origin of the local East-North-Up frame.
+    Returns ``(N,3)`` columns east, north, up (``(1,3)`` for scalar input).
+    """
+    xyz = geodetic_to_ecef(np.atleast_1d(lat), np.atleast_1d(lon), np.atleast_1d(alt))
+    return ecef_to_enu(xyz.reshape(-1, 3), lat0, lon0, alt0)
+
+
+def enu_to_geodetic(enu, lat0, lon0, alt0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lat [deg], lon [deg], alt [m]) of ENU points (N,3) [m] relative to (lat0, lon0, alt0)."""
+    return ecef_to_geodetic(enu_to_ecef(enu, lat0, lon0, alt0))
