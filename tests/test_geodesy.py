@@ -1,0 +1,72 @@
+"""Geodetic conversions (odolib.geodesy) against pymap3d, plus round trips and bad input."""
+
+import numpy as np
+import pymap3d as pm
+import pytest
+
+from odolib.geodesy import (ecef_to_enu, ecef_to_geodetic, enu_to_ecef, enu_to_geodetic,
+                            geodetic_to_ecef, geodetic_to_enu)
+
+ORIGIN = (48.2650, 11.6710, 527.0)
+
+
+@pytest.fixture
+def enu_points():
+    rng = np.random.default_rng(3)
+    e = rng.uniform(-40_000, 40_000, (500, 3))
+    e[:, 2] = rng.uniform(-300, 3000, 500)
+    return e
+
+
+def test_geodetic_to_enu_matches_pymap3d_to_1mm_over_tens_of_km(enu_points):
+    lat, lon, alt = pm.enu2geodetic(*enu_points.T, *ORIGIN)
+    ours = geodetic_to_enu(lat, lon, alt, *ORIGIN)
+    ref = np.column_stack(pm.geodetic2enu(lat, lon, alt, *ORIGIN))
+    assert ours.shape == (500, 3)
+    assert np.abs(ours - ref).max() < 1e-3
+    assert np.abs(ours - enu_points).max() < 1e-3
+
+
+def test_enu_to_geodetic_matches_pymap3d(enu_points):
+    lat, lon, alt = enu_to_geodetic(enu_points, *ORIGIN)
+    rlat, rlon, ralt = pm.enu2geodetic(*enu_points.T, *ORIGIN)
+    # 1e-8 deg of latitude is about 1.1 mm
+    assert np.abs(lat - rlat).max() < 1e-8
+    assert np.abs(lon - rlon).max() < 1e-8
+    assert np.abs(alt - ralt).max() < 1e-3
+
+
+@pytest.mark.parametrize("lat", [-89.99, -45.0, 0.0, 30.0, 48.265, 89.99])
+def test_ecef_round_trip_and_pymap3d(lat):
+    lon = np.linspace(-179, 179, 9)
+    alt = np.linspace(-400, 9000, 9)
+    xyz = geodetic_to_ecef(lat, lon, alt)
+    ref = np.column_stack(pm.geodetic2ecef(np.full(9, lat), lon, alt))
+    assert np.abs(xyz - ref).max() < 1e-3
+    la, lo, al = ecef_to_geodetic(xyz)
+    assert np.abs(la - lat).max() < 1e-10 and np.abs(lo - lon).max() < 1e-10
+    assert np.abs(al - alt).max() < 1e-6
+
+
+def test_origin_maps_to_zero_and_up_is_up():
+    assert np.allclose(geodetic_to_enu(*ORIGIN, *ORIGIN), 0.0, atol=1e-9)
+    up = geodetic_to_enu(ORIGIN[0], ORIGIN[1], ORIGIN[2] + 10.0, *ORIGIN)[0]
+    assert np.allclose(up, [0.0, 0.0, 10.0], atol=1e-6)
+    north = geodetic_to_enu(ORIGIN[0] + 1e-4, ORIGIN[1], ORIGIN[2], *ORIGIN)[0]
+    assert north[1] > 11.0 and abs(north[0]) < 1e-6  # 1e-4 deg of latitude ~ 11.1 m
+
+
+def test_enu_ecef_round_trip(enu_points):
+    back = ecef_to_enu(enu_to_ecef(enu_points, *ORIGIN), *ORIGIN)
+    assert np.abs(back - enu_points).max() < 1e-6
+
+
+def test_bad_input_names_the_argument():
+    with pytest.raises(ValueError, match="lat"):
+        geodetic_to_enu(95.0, 11.0, 0.0, *ORIGIN)
+    with pytest.raises(ValueError, match="xyz"):
+        ecef_to_geodetic(np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="enu"):
+        enu_to_ecef(np.zeros(5), *ORIGIN)
+    with pytest.raises(ValueError, match="shapes"):
+        geodetic_to_ecef(np.zeros(3), np.zeros(4), 0.0)

@@ -1,0 +1,122 @@
+"""Proprioceptive odometry references: wheel odometry, yaw-rate and 2-D inertial dead
+reckoning, and the 3-D strapdown integrator against the simulator's exact ground truth."""
+
+import numpy as np
+import pytest
+from scipy.integrate import cumulative_trapezoid
+
+from odolib.proprioceptive import (differential_drive_velocities, imu_dead_reckoning_2d,
+                                   integrate_yaw_rate, strapdown_integrate, wheel_odometry)
+from odolib.sim.motion import ROBOT_GEOMETRY, car_loop_motion, lab_robot_motion
+from odolib.sim.wheels import WheelEncoderConfig, simulate_wheels
+from odolib.sim.world import lab_world, urban_world
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return lab_robot_motion(lab_world())
+
+
+@pytest.fixture(scope="module")
+def car():
+    return car_loop_motion(urban_world())
+
+
+def test_wheel_odometry_straight_line_and_exact_circle():
+    t = np.linspace(0, 10, 11)
+    r, b = 0.1, 0.5
+    same = np.full(11, 2.0)  # 0.2 m/s
+    P = wheel_odometry(t, same, same, r, b, pose0=(1.0, 2.0, np.pi / 2))
+    assert np.allclose(P[-1], [1.0, 4.0, np.pi / 2], atol=1e-12)
+    # left 1 rad/s, right 3 rad/s: v = 0.2 m/s, omega = 0.4 rad/s -> radius 0.5 m
+    wl, wr = np.full(11, 1.0), np.full(11, 3.0)
+    P = wheel_odometry(t, wl, wr, r, b)
+    th = 0.4 * t
+    assert np.allclose(P[:, 2], th)
+    assert np.allclose(P[:, 0], 0.5 * np.sin(th), atol=1e-12)  # exact arcs, any step size
+    assert np.allclose(P[:, 1], 0.5 * (1 - np.cos(th)), atol=1e-12)
+
+
+def test_wheel_odometry_turn_on_the_spot_and_theta_is_not_wrapped():
+    t = np.linspace(0, 20, 201)
+    P = wheel_odometry(t, -np.ones(201), np.ones(201), 0.1, 0.2)
+    assert np.allclose(P[:, :2], 0.0, atol=1e-12)
+    assert P[-1, 2] == pytest.approx(20.0)  # more than 2 pi: continuous heading
+
+
+def test_noise_free_wheels_reproduce_the_lab_robot_ground_truth(robot):
+    wd = simulate_wheels(robot, ROBOT_GEOMETRY, WheelEncoderConfig(rate_hz=50, noise=False))
+    pose0 = (*robot.position(0.0)[:2], robot.rpy(0.0)[2])
+    P = wheel_odometry(wd.t, wd.omega_left, wd.omega_right, ROBOT_GEOMETRY.wheel_radius,
+                       ROBOT_GEOMETRY.track_width, pose0)
+    assert wd.t[-1] > 119.0
+    assert np.linalg.norm(P[:, :2] - robot.position(wd.t)[:, :2], axis=1).max() < 2e-3
+    assert np.abs(P[:, 2] - robot.rpy(wd.t)[:, 2]).max() < 1e-9
+
+
+def test_differential_drive_velocities_and_bad_input():
+    v, w = differential_drive_velocities([1.0, 2.0], [3.0, 2.0], 0.1, 0.4)
+    assert np.allclose(v, [0.2, 0.2]) and np.allclose(w, [0.5, 0.0])
+    with pytest.raises(ValueError, match="wheel_radius"):
+        wheel_odometry([0, 1], [1, 1], [1, 1], 0.0, 0.3)
+    with pytest.raises(ValueError, match="mismatched"):
+        wheel_odometry([0, 1, 2], [1, 1], [1, 1], 0.1, 0.3)
+    with pytest.raises(ValueError, match="increase"):
+        wheel_odometry([0, 0], [1, 1], [1, 1], 0.1, 0.3)
+
+
+def test_integrate_yaw_rate_is_trapezoidal_and_unwrapped():
+    t = np.sort(np.random.default_rng(0).uniform(0, 30, 300))
+    w = 0.5 + 0.3 * np.sin(t)
+    th = integrate_yaw_rate(t, w, yaw0=1.0)
+    assert np.allclose(th, 1.0 + cumulative_trapezoid(w, t, initial=0.0))
+    assert th[-1] > 2 * np.pi  # no wrapping
+    with pytest.raises(ValueError, match="yaw_rate"):
+        integrate_yaw_rate(t, w[:-1])
+
+
+def test_imu_dead_reckoning_2d_constant_acceleration_is_exact():
+    t = np.linspace(0, 10, 101)
+    acc = np.tile([0.3, 0.0], (101, 1))
+    P = imu_dead_reckoning_2d(t, acc, np.zeros(101), pose0=(0, 0, np.pi / 2), v0=(1.0, 0.0))
+    # heading north, accelerating north at 0.3 m/s^2, initial world velocity 1 m/s east
+    assert np.allclose(P[:, 0], t, atol=1e-12)
+    assert np.allclose(P[:, 1], 0.15 * t ** 2, atol=1e-12)
+
+
+def test_imu_dead_reckoning_2d_on_the_robot_converges_second_order(robot):
+    errs = []
+    for rate in (50, 100, 200):
+        t = np.arange(0, 60, 1 / rate)
+        f = robot.specific_force(t)  # level robot: x, y components are the horizontal accel
+        P = imu_dead_reckoning_2d(t, f[:, :2], robot.angular_velocity(t)[:, 2],
+                                  pose0=(*robot.position(0.0)[:2], robot.rpy(0.0)[2]),
+                                  v0=robot.velocity(0.0)[:2])
+        errs.append(np.linalg.norm(P[:, :2] - robot.position(t)[:, :2], axis=1).max())
+    assert errs[2] < 0.02
+    assert errs[0] / errs[1] > 3.0 and errs[1] / errs[2] > 3.0  # halving dt quarters the error
+
+
+@pytest.mark.parametrize("which", ["car", "robot"])
+def test_strapdown_reproduces_ground_truth_within_mm_over_60s(which, car, robot):
+    traj = car if which == "car" else robot
+    t = np.arange(0, 60.0 + 1e-9, 1 / 100)
+    T, v = strapdown_integrate(t, traj.angular_velocity(t), traj.specific_force(t),
+                               traj.pose(0.0), traj.velocity(0.0))
+    G = traj.pose(t)
+    assert np.linalg.norm(T[:, :3, 3] - G[:, :3, 3], axis=1).max() < 3e-3
+    assert np.abs(T[:, :3, :3] - G[:, :3, :3]).max() < 1e-6
+    assert np.abs(v - traj.velocity(t)).max() < 1e-3
+    if which == "car":
+        assert np.ptp(G[:, 2, 3]) > 0.5  # the test is 3-D: the car climbs the hill
+
+
+def test_strapdown_static_and_bad_input():
+    t = np.arange(0, 10, 0.01)
+    T, v = strapdown_integrate(t, np.zeros((len(t), 3)), np.tile([0, 0, 9.81], (len(t), 1)),
+                               np.eye(4), np.zeros(3))
+    assert np.allclose(T[-1], np.eye(4), atol=1e-12) and np.allclose(v, 0, atol=1e-12)
+    with pytest.raises(ValueError, match="gyro"):
+        strapdown_integrate(t, np.zeros((len(t), 2)), np.zeros((len(t), 3)), np.eye(4), np.zeros(3))
+    with pytest.raises(ValueError, match="T0"):
+        strapdown_integrate(t, np.zeros((len(t), 3)), np.zeros((len(t), 3)), np.eye(3), np.zeros(3))
