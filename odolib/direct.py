@@ -227,6 +227,9 @@ class DirectAlignInfo:
     final_rmse: float = float("nan")     # RMS of the residuals at the finest level [grey levels]
 
 
+_COLS = 512      # cv2.remap needs maps below 32767 rows: sample points are laid out 512 wide
+
+
 class _Level:
     """Reference data of one pyramid level: points, intensities, Jacobians."""
 
@@ -247,60 +250,86 @@ class _Level:
             sub = np.zeros_like(ok)
             sub[::stride, ::stride] = True
             ok &= sub
-        vv, uu = np.nonzero(ok)
-        z = D_ref[vv, uu].astype(np.float32)
+        flat = np.flatnonzero(ok)
+        vv, uu = np.divmod(flat, W)
+        z = D_ref.ravel().take(flat).astype(np.float32)
         fx, fy, cx, cy = (np.float32(v) for v in (K[0, 0], K[1, 1], K[0, 2], K[1, 2]))
         x = (uu.astype(np.float32) - cx) * (z / fx)
         y = (vv.astype(np.float32) - cy) * (z / fy)
         n = len(z)
-        self.X = np.empty((n, 3), np.float32)
-        self.X[:, 0], self.X[:, 1], self.X[:, 2] = x, y, z
-        self.I = I_ref[vv, uu].astype(np.float32)
-        gxs = gx[vv, uu] * fx
-        gys = gy[vv, uu] * fy
+        # storage for speed: points as (N,1,3) float32 for cv2.transform, Jacobians transposed
+        # (6,N) so that J^T W J is one BLAS product; N is padded to a multiple of _COLS with
+        # dummy points (real = False) so that the sample coordinates reshape into a remap map
+        npad = -(-max(n, 1) // _COLS) * _COLS
+        self.real = np.zeros(npad, bool)
+        self.real[:n] = True
+        self.X = np.zeros((npad, 1, 3), np.float32)
+        self.X[:, 0, 2] = 1.0
+        self.X[:n, 0, 0], self.X[:n, 0, 1], self.X[:n, 0, 2] = x, y, z
+        self.I = np.zeros(npad, np.float32)
+        self.I[:n] = I_ref.ravel().take(flat)
+        self.n = n
+        gxs = gx.ravel().take(flat) * fx
+        gys = gy.ravel().take(flat) * fy
         iz = np.float32(1.0) / z
         # J_rho = [gx fx / z, gy fy / z, -(gx fx x + gy fy y) / z^2]; J_phi = X x J_rho, i.e.
         # -J_rho [X]x (eq. 2)
         j0, j1 = gxs * iz, gys * iz
         j2 = -(j0 * x + j1 * y) * iz
-        self.J = np.empty((n, 6), np.float32)
-        self.J[:, 0], self.J[:, 1], self.J[:, 2] = j0, j1, j2
-        self.J[:, 3] = y * j2 - z * j1
-        self.J[:, 4] = z * j0 - x * j2
-        self.J[:, 5] = x * j1 - y * j0
+        self.Jt = np.zeros((6, npad), np.float32)
+        self.Jt[0, :n], self.Jt[1, :n], self.Jt[2, :n] = j0, j1, j2
+        self.Jt[3, :n] = y * j2 - z * j1
+        self.Jt[4, :n] = z * j0 - x * j2
+        self.Jt[5, :n] = x * j1 - y * j0
         self.K = K
         self.shape = (H, W)
 
 
 def _warp_sample(level: _Level, I_cur: np.ndarray, T: np.ndarray):
-    """Residuals (1) of a level's points under T, with cv2.remap bilinear sampling."""
-    Xc = level.X @ T[:3, :3].T.astype(np.float32) + T[:3, 3].astype(np.float32)
-    z = Xc[:, 2]
-    K = level.K
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = K[0, 0] * Xc[:, 0] / z + K[0, 2]
-        v = K[1, 1] * Xc[:, 1] / z + K[1, 2]
+    """Residuals (1) of all of a level's points under T (cv2.remap bilinear sampling).
+
+    Returns (r (N,) float32 with 0 where invalid, valid (N,) bool): invalid points land behind
+    the camera or outside [0, W-1] x [0, H-1]. Keeping the full length avoids gathering the
+    (6,N) Jacobian every iteration: invalid points simply get weight 0.
+    """
+    P = (level.K @ T[:3]).astype(np.float32)               # pixel-homogeneous = K [R | t] X
+    Xc = cv2.transform(level.X, P)                          # (N,1,3) = (u z, v z, z)
+    uv = cv2.convertPointsFromHomogeneous(Xc)               # (N,1,2) = (u, v)
+    z, u, v = Xc[:, 0, 2], uv[:, 0, 0], uv[:, 0, 1]
     H, W = I_cur.shape
-    ok = (z > 1e-6) & (u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1)
-    idx = np.flatnonzero(ok)
-    n = len(idx)
-    cols = 1024                       # remap needs maps below 32767 rows: wrap into a block
-    rows = max(1, -(-n // cols))
-    mu = np.zeros(rows * cols, np.float32)
-    mv = np.zeros(rows * cols, np.float32)
-    mu[:n] = u[idx]
-    mv[:n] = v[idx]
-    sampled = cv2.remap(I_cur, mu.reshape(rows, cols), mv.reshape(rows, cols), cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_REPLICATE)
-    return sampled.ravel()[:n] - level.I[idx], idx
+    ok = level.real & (z > 1e-6) & (u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1)
+    sampled = cv2.remap(I_cur, uv.reshape(-1, _COLS, 2), None, cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REPLICATE).ravel()
+    r = sampled - level.I
+    r[~ok] = 0.0
+    return r, ok
 
 
-def _weights(r, kind, nu, sigma0=None):
+def _scale(r_valid, kind, nu, sigma0=None, max_samples: int = 20000) -> float:
+    """Robust scale of the valid residuals (t-distribution fixed point, or 1.4826 MAD, or RMS),
+    estimated from at most ``max_samples`` of them (an even stride: the relative error of a
+    scale from 20000 samples is below 1 %)."""
+    if len(r_valid) > max_samples:
+        r_valid = r_valid[:: len(r_valid) // max_samples]
     if kind == "t":
-        return t_distribution_weights(r, nu, sigma0=sigma0)
+        return t_distribution_weights(r_valid, nu, sigma0=sigma0)[1]
     if kind == "huber":
-        return huber_weights(r)
-    return np.ones(len(r), np.float32), float(np.sqrt(np.mean(r.astype(np.float64) ** 2)))
+        return huber_weights(r_valid)[1]
+    return float(np.sqrt(np.mean(np.square(r_valid, dtype=np.float32))))
+
+
+def _weight_full(r, ok, kind, sigma, nu) -> np.ndarray:
+    """Weights of all points (0 where invalid)."""
+    if kind == "t":
+        w = np.float32(nu + 1.0) / (np.float32(nu) + np.square(r) * np.float32(1.0 / sigma ** 2))
+    elif kind == "huber":
+        c = np.float32(1.345 * sigma)
+        a = np.abs(r)
+        w = np.where(a <= c, np.float32(1.0), c / np.maximum(a, np.float32(1e-12)))
+    else:
+        w = np.ones_like(r)
+    w[~ok] = 0.0
+    return w
 
 
 def _robust_cost(r, kind, sigma, nu):
@@ -317,7 +346,7 @@ def _robust_cost(r, kind, sigma, nu):
 def direct_align(I_ref, D_ref, I_cur, K, T_init=None, levels: int = 3, *,
                  max_iterations: int = 30, weights: str = "t", nu: float = 5.0,
                  semi_dense: bool = False, min_gradient: float = 8.0, stride: int = 1,
-                 finest_level: int = 0, tolerance: float = 1e-5, min_pixels: int = 60,
+                 finest_level: int = 0, tolerance: float = 5e-5, min_pixels: int = 60,
                  return_info: bool = False):
     """Relative pose ``T_cur_ref`` that minimises the robust photometric error (eq. 1, 2).
 
@@ -334,7 +363,8 @@ def direct_align(I_ref, D_ref, I_cur, K, T_init=None, levels: int = 3, *,
         subsampling; coarser levels use all pixels).
     finest_level: stop at this level (0 = full resolution; 1 skips the full-resolution level,
         about 4x cheaper, as DVO's real-time setting).
-    tolerance: stop a level when the step's norm ``|xi|`` is below this.
+    tolerance: stop level l when the step's norm ``|xi|`` is below ``tolerance * 2^l`` (a
+        twist of 5e-5 is 50 um and 0.003 deg, well below the accuracy of a frame pair).
     min_pixels: a level with fewer usable pixels is skipped.
     return_info: also return a ``DirectAlignInfo``.
 
@@ -374,39 +404,42 @@ def direct_align(I_ref, D_ref, I_cur, K, T_init=None, levels: int = 3, *,
                       stride if lvl == finest_level else 1)
         Icl = pyr_cur[lvl]
         it, converged, sigma = 0, False, float("nan")
-        if len(data.I) < min_pixels:
-            info.iterations.append(0), info.pixels.append(len(data.I))
+        if data.n < min_pixels:
+            info.iterations.append(0), info.pixels.append(data.n)
             info.sigma.append(sigma), info.converged.append(False)
             continue
-        r, idx = _warp_sample(data, Icl, T)
-        w, sigma = _weights(r, weights, nu) if len(r) >= min_pixels else (None, sigma)
-        cost = _robust_cost(r, weights, sigma, nu) if w is not None else 0.0
-        while it < max_iterations and w is not None:
-            J = data.J if len(idx) == len(data.J) else data.J[idx]
-            Jw = J * w[:, None]
-            Hm = (Jw.T @ J).astype(np.float64)
-            g = (Jw.T @ r).astype(np.float64)
+        r, ok = _warp_sample(data, Icl, T)
+        n_ok = int(ok.sum())
+        if n_ok >= min_pixels:
+            sigma = _scale(r[ok], weights, nu)
+            cost = _robust_cost(r[ok], weights, sigma, nu)
+        while it < max_iterations and n_ok >= min_pixels:
+            w = _weight_full(r, ok, weights, sigma, nu)
+            Jw = data.Jt * w
+            Hm = (Jw @ data.Jt.T).astype(np.float64)    # J^T W J
+            g = (Jw @ r).astype(np.float64)             # J^T W r
             try:
                 xi = np.linalg.solve(Hm, g)
             except np.linalg.LinAlgError:
                 break
             T_new = T @ se3_exp(-xi)                          # T exp(xi)^-1
             it += 1
-            r_new, idx_new = _warp_sample(data, Icl, T_new)
-            if len(r_new) < min_pixels:
+            r_new, ok_new = _warp_sample(data, Icl, T_new)
+            if ok_new.sum() < min_pixels:
                 break
-            if _robust_cost(r_new, weights, sigma, nu) > cost:
+            if _robust_cost(r_new[ok_new], weights, sigma, nu) > cost:
                 break                                          # undo: keep T
-            T, r, idx = T_new, r_new, idx_new
-            if np.linalg.norm(xi) < tolerance:
+            T, r, ok = T_new, r_new, ok_new
+            if np.linalg.norm(xi) < tolerance * 2.0 ** lvl:     # coarser pixels, coarser stop
                 converged = True
                 break
-            w, sigma = _weights(r, weights, nu, sigma)
-            cost = _robust_cost(r, weights, sigma, nu)
+            rv = r[ok]
+            sigma = _scale(rv, weights, nu, sigma)
+            cost = _robust_cost(rv, weights, sigma, nu)
         info.iterations.append(it)
-        info.pixels.append(len(data.I))
+        info.pixels.append(data.n)
         info.sigma.append(sigma)
         info.converged.append(converged)
-        if lvl == finest_level:
-            info.final_rmse = float(np.sqrt(np.mean(r.astype(np.float64) ** 2))) if len(r) else float("nan")
+        if lvl == finest_level and ok.any():
+            info.final_rmse = float(np.sqrt(np.mean(r[ok].astype(np.float64) ** 2)))
     return (T, info) if return_info else T

@@ -90,8 +90,8 @@ def test_jacobian_matches_finite_differences():
     D = (2.0 + np.linspace(0, 1, CAM.width) + 0 * v).astype(np.float32)
     lvl = _Level(I, D, K, semi_dense=False, min_gradient=0.0, stride=7)
     rng = np.random.default_rng(2)
-    pick = rng.choice(len(lvl.I), 50, replace=False)
-    X = lvl.X[pick].astype(float)
+    pick = rng.choice(lvl.n, 50, replace=False)
+    X = lvl.X[pick, 0].astype(float)
     eps = 1e-6
     I64 = I.astype(float)
 
@@ -111,7 +111,7 @@ def test_jacobian_matches_finite_differences():
             vals.append(bilinear(K[0, 0] * Y[:, 0] / Y[:, 2] + K[0, 2],
                                  K[1, 1] * Y[:, 1] / Y[:, 2] + K[1, 2]))
         num = (vals[0] - vals[1]) / (2 * eps)
-        np.testing.assert_allclose(lvl.J[pick, k], num, rtol=1e-3, atol=1e-3 * np.abs(num).max())
+        np.testing.assert_allclose(lvl.Jt[k, pick], num, rtol=1e-3, atol=1e-3 * np.abs(num).max())
 
 
 def test_pyramids_keep_the_pixel_centre_convention():
@@ -231,3 +231,4 @@ def test_direct_align_bad_input():
     # a flat image gives no usable pixels: the initial guess comes back unchanged
     T0 = se3(t=[0.01, 0, 0])
     np.testing.assert_allclose(direct_align(I, D, I, K, T_init=T0), T0)
+

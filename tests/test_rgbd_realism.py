@@ -135,3 +135,29 @@ def test_low_texture_rug_starves_orb_and_exposure_breaks_constancy():
     g0, g1 = (cv2.cvtColor(c, cv2.COLOR_RGB2GRAY) for c in (c0, c1))
     res = photometric_residuals(g0, d0, g1, r.camera.K, invert_pose(T1) @ T_desk)
     assert np.median(np.abs(res)) > 20
+
+
+@pytest.mark.slow
+def test_direct_alignment_agrees_with_opencv_rgb_odometry(desk):
+    """OpenCV 5's cv2.Odometry of type RGB (the dense photometric method of Steinbruecker et
+    al. 2011) returns Rt with ``Rt * src = dst``, i.e. T_cur_ref as direct_align does. On the
+    desk frames both land within a few millimetres of each other and of the truth."""
+    K = desk.camera.K
+    settings = cv2.OdometrySettings()
+    settings.setCameraMatrix(K.astype(np.float32))
+    odo = cv2.Odometry(cv2.OdometryType_RGB, settings, cv2.OdometryAlgoType_COMMON)
+    ours, peer, between = [], [], []
+    for i in (3, 9, 15):
+        I0, D0, I1, D1 = desk.gray(i - 1), desk.depth(i - 1), desk.gray(i), desk.depth(i)
+        f0, f1 = cv2.OdometryFrame(D0, I0), cv2.OdometryFrame(D1, I1)
+        odo.prepareFrames(f0, f1)
+        ok, T_cv = odo.compute(f0, f1)
+        assert ok
+        T = direct_align(I0, D0, I1, K, levels=3)
+        T_gt = _relative_gt(desk, i)
+        ours.append(_errors(T, T_gt))
+        peer.append(_errors(T_cv, T_gt))
+        between.append(_errors(T, T_cv))
+    ours, peer, between = np.array(ours), np.array(peer), np.array(between)
+    assert np.all(between[:, 0] < 0.003) and np.all(between[:, 1] < 0.1), between
+    assert np.median(ours[:, 0]) <= np.median(peer[:, 0]) + 2e-4, (ours, peer)

@@ -1,0 +1,194 @@
+"""LiDAR odometry from the course's own pieces: the KISS-ICP recipe (Vizzo et al. 2023).
+
+Each scan goes through five steps (:meth:`LidarOdometry.register_frame`):
+
+1. **crop** the points to [min_range, max_range] (and, without deskewing, nothing else: the
+   course's scans are unskewed; real sweeps need motion compensation, Vizzo et al. sec. III-A);
+2. **voxelize** twice: a frame at ``v / 2`` for the map, a sparser source at ``1.5 v`` for the
+   registration (``odolib.sampling.voxel_downsample``);
+3. **predict** the pose with a constant velocity, ``T_pred = T_{k-1} (T_{k-2}^-1 T_{k-1})``, and take
+   the **adaptive threshold** sigma (``odolib.adaptive_threshold``);
+4. **register** the source against the local map by robust point-to-point ICP
+   (``odolib.icp.icp_robust``: pairs within 3 sigma, Geman-McClure weights, Gauss-Newton on
+   SE(3)), starting from the prediction;
+5. **update** the threshold with the deviation ``T_pred^-1 T_k`` and the local voxel map
+   (``odolib.voxel_map.VoxelHashMap``) with the frame placed at T_k.
+
+Poses are ``T_0_k``: scan k's sensor frame in the first scan's sensor frame (KITTI convention).
+
+Differences to KISS-ICP: correspondences come from a k-d tree over the map (rebuilt once per
+scan) instead of the 27-voxel search; voxels keep centroids instead of the first point; the
+Geman-McClure scale is a parameter (KISS-ICP's kernel ``kappa^2 / (kappa + r^2)^2`` with
+``kappa = sigma`` is the course's Geman-McClure weight with ``k = sqrt(kappa)``, see
+``odolib.kernels``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Iterable
+
+import numpy as np
+
+from .adaptive_threshold import AdaptiveThreshold
+from .geometry import invert_pose
+from .icp import icp_robust
+from .kernels import KERNELS
+from .sampling import voxel_downsample
+from .validation import as_points
+from .voxel_map import VoxelHashMap
+
+__all__ = ["LidarOdometryConfig", "LidarOdometry", "lidar_odometry", "crop_range"]
+
+
+@dataclass(frozen=True)
+class LidarOdometryConfig:
+    """Parameters of :class:`LidarOdometry` (defaults: KISS-ICP's, for a 100 m LiDAR).
+
+    max_range, min_range: points outside this range [m] are dropped (KISS-ICP: 100, 0).
+    voxel_size: map voxel v [m]; None: max_range / 100 (KISS-ICP's rule).
+    max_points_per_voxel: cap per map voxel (20).
+    initial_threshold, min_motion: of the adaptive threshold [m] (2.0, 0.1).
+    fixed_threshold: use this sigma [m] instead of the adaptive one (None: adaptive).
+    kernel: robust kernel of the registration (``odolib.kernels``; "geman_mcclure").
+    kernel_scale: "sqrt_sigma" (KISS-ICP's effective scale k = sqrt(sigma)), "sigma/3", or a
+        number [m].
+    max_iterations, tolerance: of the ICP (500, 1e-4 on the norm of the step's twist).
+    reference: "map" (the local voxel map, KISS-ICP) or "previous_scan" (scan-to-scan: the map is
+        reset to the previous frame every scan; shows what accumulation buys).
+    """
+
+    max_range: float = 100.0
+    min_range: float = 0.0
+    voxel_size: float | None = None
+    max_points_per_voxel: int = 20
+    initial_threshold: float = 2.0
+    min_motion: float = 0.1
+    fixed_threshold: float | None = None
+    kernel: str = "geman_mcclure"
+    kernel_scale: str | float = "sqrt_sigma"
+    max_iterations: int = 500
+    tolerance: float = 1e-4
+    reference: str = "map"
+
+    def __post_init__(self) -> None:
+        if not self.max_range > self.min_range >= 0:
+            raise ValueError(f"min_range, max_range: need 0 <= min_range < max_range, got "
+                             f"{self.min_range}, {self.max_range}")
+        if self.voxel_size is not None and not self.voxel_size > 0:
+            raise ValueError(f"voxel_size: expected a positive size [m] or None, got {self.voxel_size!r}")
+        if self.kernel not in KERNELS:
+            raise ValueError(f"kernel: expected one of {KERNELS}, got {self.kernel!r}")
+        if not (self.kernel_scale in ("sqrt_sigma", "sigma/3") or
+                (isinstance(self.kernel_scale, (int, float)) and self.kernel_scale > 0)):
+            raise ValueError(f"kernel_scale: expected 'sqrt_sigma', 'sigma/3' or a positive number, "
+                             f"got {self.kernel_scale!r}")
+        if self.reference not in ("map", "previous_scan"):
+            raise ValueError(f"reference: expected 'map' or 'previous_scan', got {self.reference!r}")
+        if self.fixed_threshold is not None and not self.fixed_threshold > 0:
+            raise ValueError(f"fixed_threshold: expected a positive sigma [m] or None, got {self.fixed_threshold!r}")
+
+    @property
+    def voxel(self) -> float:
+        """The map voxel size v [m]."""
+        return self.voxel_size if self.voxel_size is not None else self.max_range / 100.0
+
+
+def crop_range(points: np.ndarray, min_range: float, max_range: float) -> np.ndarray:
+    """The (N,3) points whose distance from the sensor is within [min_range, max_range] [m]."""
+    r = np.linalg.norm(points, axis=1)
+    return points[(r >= min_range) & (r <= max_range)]
+
+
+@dataclass
+class _State:
+    poses: list = field(default_factory=list)
+    last_delta: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+
+class LidarOdometry:
+    """Incremental LiDAR odometry: call :meth:`register_frame` with each scan in order.
+
+    config: :class:`LidarOdometryConfig` (defaults if None).
+    """
+
+    def __init__(self, config: LidarOdometryConfig | None = None) -> None:
+        self.config = config or LidarOdometryConfig()
+        c = self.config
+        self.threshold = AdaptiveThreshold(c.initial_threshold, c.min_motion, c.max_range)
+        self.local_map = VoxelHashMap(c.voxel, c.max_points_per_voxel, max_distance=c.max_range)
+        self._state = _State()
+
+    @property
+    def poses(self) -> np.ndarray:
+        """(K,4,4) the poses T_0_k of the scans registered so far."""
+        return np.array(self._state.poses).reshape(-1, 4, 4)
+
+    @property
+    def last_pose(self) -> np.ndarray:
+        return self._state.poses[-1].copy() if self._state.poses else np.eye(4)
+
+    def sigma(self) -> float:
+        """The current correspondence threshold sigma [m] (adaptive or fixed)."""
+        c = self.config
+        return c.fixed_threshold if c.fixed_threshold is not None else self.threshold.value
+
+    def _kernel_scale(self, sigma: float) -> float:
+        ks = self.config.kernel_scale
+        if ks == "sqrt_sigma":
+            return float(np.sqrt(sigma))
+        if ks == "sigma/3":
+            return sigma / 3.0
+        return float(ks)
+
+    def voxelize(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(frame at v/2 for the map, source at 1.5 v for the registration)."""
+        v = self.config.voxel
+        frame = voxel_downsample(points, 0.5 * v)
+        source = voxel_downsample(frame, 1.5 * v)
+        return frame, source
+
+    def register_frame(self, points) -> np.ndarray:
+        """Register one scan ((N,3) points in its sensor frame [m]); returns its pose T_0_k (4,4)."""
+        c = self.config
+        P = as_points("points", points)
+        P = crop_range(P, c.min_range, c.max_range)                           # 1. crop
+        frame, source = self.voxelize(P)                                      # 2. voxelize
+        last = self.last_pose
+        prediction = last @ self._state.last_delta                            # 3. predict,
+        sigma = self.sigma()                                                  #    threshold
+        if len(self.local_map) == 0:
+            pose = prediction                                                 #    (first scan)
+        else:
+            pose, _ = icp_robust(source, self.local_map, T_init=prediction,   # 4. register
+                                 kernel=c.kernel, kernel_scale=self._kernel_scale(sigma),
+                                 max_iterations=c.max_iterations, tolerance=c.tolerance,
+                                 max_distance=3.0 * sigma)
+        self.threshold.update(invert_pose(prediction) @ pose)                 # 5. update
+        if c.reference == "previous_scan":
+            self.local_map.clear()
+        self.local_map.update(frame, pose)
+        self._state.last_delta = invert_pose(last) @ pose if self._state.poses else np.eye(4)
+        self._state.poses.append(pose)
+        return pose.copy()
+
+
+def lidar_odometry(scans: Iterable, config: LidarOdometryConfig | None = None, **overrides) -> np.ndarray:
+    """(N,4,4) poses ``T_0_k`` of every scan in the first scan's frame (the first is the identity).
+
+    scans: an iterable of (M_k,3) point arrays in the sensor frame [m] (e.g. a KITTI loader's
+        scans, or ``[s[:, :3] for s in ...]``); (M,4) rows with intensity are accepted (the 4th
+        column is ignored).
+    config: :class:`LidarOdometryConfig`; keyword ``overrides`` replace single fields, e.g.
+        ``lidar_odometry(scans, voxel_size=0.5)``.
+    """
+    cfg = replace(config or LidarOdometryConfig(), **overrides)
+    odom = LidarOdometry(cfg)
+    for i, scan in enumerate(scans):
+        arr = np.asarray(scan)
+        if arr.ndim == 2 and arr.shape[1] == 4:
+            arr = arr[:, :3]
+        odom.register_frame(as_points(f"scans[{i}]", arr))
+    if not odom.poses.size:
+        raise ValueError("scans: expected at least one scan")
+    return odom.poses
