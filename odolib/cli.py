@@ -10,18 +10,11 @@ import sys
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="odolib", description="Tools of the odometry course.")
     sub = parser.add_subparsers(dest="command", required=True)
-    try:
-        from .evaluation import add_eval_command
-    except ImportError:  # pragma: no cover - while the module is being built
-        add_eval_command = None
-    try:
-        from .sim.cli import add_data_command
-    except ImportError:  # pragma: no cover
-        add_data_command = None
-    if add_eval_command:
-        add_eval_command(sub)
-    if add_data_command:
-        add_data_command(sub)
+    from .evaluation import add_eval_command
+    from .sim.cli import add_data_command
+
+    add_eval_command(sub)
+    add_data_command(sub)
     return parser
 
 
