@@ -14,7 +14,6 @@ processes run; CPU time is this process's.
 from __future__ import annotations
 
 import argparse
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -100,14 +99,22 @@ def main() -> None:
             groups = [("all", range(1, len(seq), 2))]
         print(f"{'method':38s} {'segment':12s} {'t err mm':>9s} {'r err deg':>9s} {'fail':>5s} "
               f"{'wall ms':>8s} {'cpu ms':>7s} {'pairs/s':>8s}")
-        peer = {}
+        res = {}
         for name, fn in _methods().items():
             for gname, pairs in groups:
                 et, er, fail, w, c = _run(seq, list(pairs), fn)
+                res[name, gname] = (et, w, c)
                 print(f"{name:38s} {gname:12s} {et:9.2f} {er:9.3f} {fail:5.0%} {w * 1e3:8.0f} "
                       f"{c * 1e3:7.0f} {1 / w:8.1f}")
-                if "peer" in name:
-                    peer[gname] = (et, w)
+        peer = "OpenCV Odometry RGB (peer)"
+        for name in _methods():
+            if name == peer:
+                continue
+            for gname, _ in groups:
+                et, w, c = res[name, gname]
+                pe, pw, pc = res[peer, gname]
+                print(f"ratio to peer  {name:38s} {gname:12s} error x{et / pe:5.2f}  wall time "
+                      f"x{w / pw:5.2f}  cpu time x{c / pc:5.2f}")
         print("goal: >= 5 pairs/s for 'odolib dense, 3 levels' at 640x480")
 
 

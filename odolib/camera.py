@@ -344,6 +344,16 @@ class PinholeCamera:
                 "distortion": [self.k1, self.k2, self.p1, self.p2, self.k3]}
 
     @classmethod
+    def from_K(cls, K, width: int, height: int, dist=None) -> "PinholeCamera":
+        """A camera from a (3,3) intrinsic matrix (zero skew), an image size [px] and optional
+        (5,) or (4,) plumb-bob coefficients."""
+        K = _as_K(K)
+        if K[0, 1] != 0:
+            raise ValueError(f"K: PinholeCamera has no skew, got K[0,1] = {K[0, 1]!r}")
+        d = np.zeros(5) if dist is None else _as_dist(dist)
+        return cls(K[0, 0], K[1, 1], K[0, 2], K[1, 2], width, height, *d)
+
+    @classmethod
     def from_dict(cls, d: dict) -> "PinholeCamera":
         """Inverse of ``to_dict`` (also accepts k1..k3 as separate keys)."""
         try:

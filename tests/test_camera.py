@@ -121,5 +121,8 @@ def test_body_optical_rotation():
         R_BODY_OPTICAL[0, 0] = 2.0
 
 
-def test_dict_roundtrip():
+def test_dict_and_matrix_roundtrip():
     assert PinholeCamera.from_dict(TUM_FR1.to_dict()) == TUM_FR1
+    assert PinholeCamera.from_K(TUM_FR1.K, 640, 480, TUM_FR1.dist) == TUM_FR1
+    with pytest.raises(ValueError, match="skew"):
+        PinholeCamera.from_K([[500, 1, 320], [0, 500, 240], [0, 0, 1]], 640, 480)

@@ -73,6 +73,8 @@ class Facet:
         surfaces of the same material do not show the same patch.
     texture_transform: 0..7, one of the 8 rotations/reflections of the texture square
         (``_DIHEDRAL``), so that faces of the same material differ more.
+    tint: optional (3,) RGB factors of the albedo (objects of the same material in different
+        colours); None = the texture's own colours.
     """
 
     origin: np.ndarray
@@ -83,6 +85,7 @@ class Facet:
     two_sided: bool = False
     texture_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
     texture_transform: int = 0
+    tint: tuple | None = None
 
     @property
     def normal(self) -> np.ndarray:
@@ -278,6 +281,10 @@ def terrain_facets(terrain, bounds=None, spacing: float = 0.5, rng=None,
     return facets
 
 
+#: Materials whose objects get a random colour tint each (plastic things come in colours).
+_TINTED_MATERIALS = frozenset({"plastic", "fabric", "car_paint", "cardboard", "metal"})
+
+
 def world_facets(world, seed: int = 0, max_facet_size: float = 1.0,
                  terrain_spacing: float = 0.5, terrain_bounds=None) -> list[Facet]:
     """All facets of a world from ``odolib.sim.world`` (duck-typed on its attributes).
@@ -292,12 +299,20 @@ def world_facets(world, seed: int = 0, max_facet_size: float = 1.0,
     """
     rng = np.random.default_rng(seed)
     facets: list[Facet] = []
+
+    def tinted(fs, material):
+        if material not in _TINTED_MATERIALS:
+            return fs
+        tint = tuple(float(v) for v in rng.uniform(0.55, 1.15, 3))
+        return [replace(f, tint=tint) for f in fs]
+
     for b in getattr(world, "boxes", ()) or ():
-        facets += box_facets(b.center, b.size, float(getattr(b, "yaw", 0.0)), b.material,
-                             rng=rng, max_size=max_facet_size)
+        facets += tinted(box_facets(b.center, b.size, float(getattr(b, "yaw", 0.0)), b.material,
+                                    rng=rng, max_size=max_facet_size), b.material)
     for c in getattr(world, "cylinders", ()) or ():
-        facets += cylinder_facets(c.center_xy, float(c.radius), float(c.z_min), float(c.height),
-                                  c.material, rng=rng, max_size=max_facet_size)
+        facets += tinted(cylinder_facets(c.center_xy, float(c.radius), float(c.z_min),
+                                         float(c.height), c.material, rng=rng,
+                                         max_size=max_facet_size), c.material)
     terrain = getattr(world, "terrain", None)
     if terrain is not None:
         bounds = terrain_bounds
@@ -420,6 +435,8 @@ class _CompiledScene:
         cosl = self.normals @ light
         cosl = np.where(self.two_sided, np.abs(cosl), np.maximum(cosl, 0.0))
         self.shade = options.ambient + options.diffuse * cosl
+        self.tint = [None if f.tint is None else tuple(float(self.shade[k]) * np.asarray(f.tint))
+                     for k, f in enumerate(facets)]     # shade x tint per channel, or None
         # texture frame: texel (s, t) -> local (a, b) = D (s, t) tau - offset -> world point
         # o + a u + b v; the offset is reduced modulo the tile so texel coordinates stay small
         self.tex_M = []
@@ -660,7 +677,11 @@ class RgbdRenderer:
             G = G0[j].copy()                                          # box pixel -> texel
             G[:, 2] += G[:, 0] * X0 + G[:, 1] * Y0
             warped = self._warp(s.tex_of[i], G, bw, bh, opt.trilinear)
-            shaded = cv2.convertScaleAbs(warped, alpha=float(shade[j]))
+            tint = s.tint[i]
+            if tint is None:
+                shaded = cv2.convertScaleAbs(warped, alpha=float(shade[j]))
+            else:
+                shaded = cv2.multiply(warped, (*tint, 0.0))
             m = m[by:by + bh, bx:bx + bw]
             cv2.copyTo(shaded, m, rgb[Y0:Y0 + bh, X0:X0 + bw])
             cv2.copyTo(iz[by:by + bh, bx:bx + bw], m, invz[Y0:Y0 + bh, X0:X0 + bw])

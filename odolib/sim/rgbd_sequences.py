@@ -43,10 +43,8 @@ N <= 300), so tests stay fast.
 from __future__ import annotations
 
 import json
-import math
-import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -393,3 +391,7 @@ def build_desk_rgbd(out_dir, frames: int | None = None, seed: int = 0,
     pose_fn = lambda ts: motion.pose(np.clip(ts, motion.t0, motion.t1)) @ T_BODY_OPTICAL
     return write_rgbd_stream(desk_world(seed), t, T_w_c, cam, out_dir, options, seed,
                              pose_fn=pose_fn, segments=list(DESK_SEGMENTS), name="desk-rgbd")
+
+
+#: Bumped whenever the output of build_desk_rgbd changes (the sequence cache regenerates).
+build_desk_rgbd.version = "2"
