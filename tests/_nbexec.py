@@ -37,6 +37,7 @@ except ImportError:  # pragma: no cover
 CACHE_DIR = Path(__file__).resolve().parents[1] / "_build" / "jupyter_cache"
 # One id for the whole run: pytest-xdist gives every worker the same PYTEST_XDIST_TESTRUNUID.
 RUN_ID = os.environ.get("PYTEST_XDIST_TESTRUNUID") or uuid.uuid4().hex
+INLINE_BACKEND = "module://matplotlib_inline.backend_inline"
 
 
 @dataclass
@@ -61,7 +62,8 @@ def execute(path: Path, timeout: int = 600, cache: bool = True) -> Execution:
         start = time.perf_counter()
         error = None
         try:
-            client.execute()
+            # plots inline, as in JupyterLab (the test environment sets MPLBACKEND=Agg, which shows none)
+            client.execute(env={**os.environ, "MPLBACKEND": INLINE_BACKEND})
         except (CellExecutionError, CellTimeoutError, DeadKernelError) as exc:
             error = str(exc)
         seconds = time.perf_counter() - start
