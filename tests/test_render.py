@@ -229,3 +229,27 @@ def test_bad_input_is_named():
         RenderOptions(depth_dropout=1.5)
     with pytest.raises(ValueError, match="world"):
         RgbdRenderer(SimpleNamespace(boxes=[], cylinders=[], terrain=None), CAM, EXACT)
+
+
+def test_textures_are_deterministic_tileable_and_textured():
+    from odolib.sim.textures import MATERIALS, material_albedo_stats
+    a, b, c = make_texture("brick", 0), make_texture("brick", 0), make_texture("brick", 1)
+    assert a.image is b.image                                   # memoised, read-only
+    assert not a.image.flags.writeable
+    assert not np.array_equal(a.image, c.image)
+    assert np.array_equal(make_texture("poster", 5).image, make_texture.__wrapped__("poster", 5).image)
+    assert len(a.levels) > 5 and a.levels[1].shape[0] == a.size // 2
+    orb = cv2.ORB_create(500)
+    for m in MATERIALS:
+        tex = make_texture(m)
+        g = cv2.cvtColor(cv2.resize(tex.image, (512, 512), interpolation=cv2.INTER_AREA),
+                         cv2.COLOR_RGB2GRAY)
+        n = len(orb.detect(g, None))
+        if m == "low_texture_sand":
+            assert n < 10 and material_albedo_stats(m)["std"] < 5
+        else:
+            assert n > 50, (m, n)
+    # unknown names get a generic but stable texture
+    assert np.array_equal(make_texture("unobtainium").image, make_texture("unobtainium").image)
+    with pytest.raises(TypeError, match="material"):
+        make_texture("")

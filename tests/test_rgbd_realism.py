@@ -75,6 +75,7 @@ def test_orb_ransac_frame_to_frame_rpe(desk):
     assert np.median(inl) > 200                       # plenty of texture for ORB
 
 
+@pytest.mark.slow
 def test_brightness_constancy_with_ground_truth(desk):
     """Warping with the true pose and depth predicts the next image to about the noise level
     (two images with read + shot noise of about 2 grey levels each); without motion
