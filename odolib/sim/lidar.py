@@ -164,7 +164,7 @@ class Lidar:
         else:
             T = trajectory.pose(float(t)) @ self.T_b_l
             origins = T[:3, 3]
-            dirs_w = self._dirs @ T[:3, :3].T
+            dirs_w = np.einsum("ij,nj->ni", T[:3, :3], self._dirs)  # no BLAS: threads stall under load
             times = np.full(len(self._dirs), float(t))
         hits = cast_rays(world, origins, dirs_w, c.max_range)
         rng_ = hits.range

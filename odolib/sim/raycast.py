@@ -11,8 +11,7 @@ For rays ``x(s) = o + s d`` (``|d| = 1``, s the range [m]) the first hit in ``(0
 * terrain ``z = h(x, y)``: the root of ``f(s) = o_z + s d_z - h(o_xy + s d_xy)`` by a safeguarded
   Newton iteration (``f'(s) = d_z - grad h . d_xy``) that starts at the plane through the ground
   below the origin and falls back to bisection inside the bracket ``f(lo) > 0 > f(hi)``; rays
-  that do not converge to ``|f| < tol`` within the iterations count as misses (they graze the
-  ground far away).
+  that do not converge within the iterations count as misses (they graze the ground far away).
 
 Culling: primitives beyond ``max_range`` are skipped, and each remaining primitive is tested
 only against the rays inside its azimuth interval seen from the (mean) origin (rays sorted by
@@ -90,14 +89,15 @@ def _candidate_pairs(order: np.ndarray, az_sorted: np.ndarray, centre_az: np.nda
 
 
 def cast_rays(world: World, origins, directions, max_range: float = 100.0,
-              terrain_iterations: int = 8, terrain_tol: float = 1e-4) -> RayHits:
+              terrain_iterations: int = 8, terrain_tol: float = 3e-3) -> RayHits:
     """First hits of rays with the world.
 
     world: the scene.
     origins: (3,) one origin for all rays, or (N,3) one per ray, in the world frame [m].
     directions: (N,3) unit ray directions in the world frame.
     max_range: longest range reported [m]; farther hits are misses.
-    terrain_iterations: Newton/bisection steps for the terrain; terrain_tol: accepted |f| [m].
+    terrain_iterations: Newton/bisection steps for the terrain; terrain_tol: |f| [m] below
+        which a last Newton step is taken and accepted (its error is of order |f|^2).
     """
     d = as_array("directions", directions, shape=(None, 3))
     n = len(d)
@@ -123,16 +123,7 @@ def cast_rays(world: World, origins, directions, max_range: float = 100.0,
     az_sorted = az[order]
     cache = _world_arrays(world, mat_index)
 
-    # -- terrain first: its hits bound the ranges the primitives must beat --------------------
-    idx, s_t, gx, gy = _terrain_hits(world, o_all, d, np.full(n, float(max_range)), terrain_iterations,
-                                     terrain_tol)
-    if idx.size:
-        best[idx] = s_t
-        nz = np.stack([-gx, -gy, np.ones_like(gx)], axis=1)
-        normal[idx] = nz / np.linalg.norm(nz, axis=1, keepdims=True)
-        p = o_all[idx] + s_t[:, None] * d[idx]
-        material[idx] = _terrain_materials(world, p, mat_index)
-    limit = np.minimum(best, max_range)
+    limit = np.full(n, float(max_range))
 
     # -- boxes: slab test on the candidate (ray, box) pairs ----------------------------------
     B = cache["boxes"]
@@ -153,33 +144,40 @@ def cast_rays(world: World, origins, directions, max_range: float = 100.0,
                                            dist[k], B["reach"][k], spread, every)
         dmin = np.where(every, 0.0, dist[k] - B["reach"][k] - spread)
         dz = d[ray, 2]
-        keep = (dz >= lo_sin[own]) & (dz <= hi_sin[own]) & (dmin[own] < limit[ray])
+        keep = (dz >= lo_sin[own]) & (dz <= hi_sin[own])
         ray, own = ray[keep], own[keep]
-        box = k[own]
-        c, sn = B["cos"][box], B["sin"][box]
-        oc = o_all[ray] - B["center"][box]
-        dd = d[ray]
-        ol = np.stack([c * oc[:, 0] + sn * oc[:, 1], -sn * oc[:, 0] + c * oc[:, 1], oc[:, 2]], axis=1)
-        dl = np.stack([c * dd[:, 0] + sn * dd[:, 1], -sn * dd[:, 0] + c * dd[:, 1], dd[:, 2]], axis=1)
-        hs = B["half_size"][box]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / dl
-            s1 = (-hs - ol) * inv
-            s2 = (hs - ol) * inv
-        smin = np.fmin(s1, s2)
-        s_near = smin.max(axis=1)
-        s_far = np.fmax(s1, s2).min(axis=1)
-        ok = (s_near <= s_far) & (s_near > 1e-6) & (s_near < limit[ray])
-        ray, box, s_near, smin, dl = ray[ok], box[ok], s_near[ok], smin[ok], dl[ok]
-        np.minimum.at(best, ray, s_near)
-        win = s_near == best[ray]
-        ray, box, smin, dl = ray[win], box[win], smin[win], dl[win]
-        ax = np.argmax(smin, axis=1)
-        nl = np.zeros((len(ray), 3))
-        nl[np.arange(len(ray)), ax] = -np.sign(dl[np.arange(len(ray)), ax])
-        c, sn = B["cos"][box], B["sin"][box]
-        normal[ray] = np.stack([c * nl[:, 0] - sn * nl[:, 1], sn * nl[:, 0] + c * nl[:, 1], nl[:, 2]], axis=1)
-        material[ray] = B["material"][box]
+        # front to back in distance bands: near boxes first, so that their hits cull the
+        # pairs of the boxes behind them
+        band = np.digitize(dmin[own], (25.0, 60.0))
+        hits_r, hits_b, hits_s = [], [], []
+        for bnd in range(3):
+            sel = (band == bnd)
+            r, bx = ray[sel], k[own[sel]]
+            sel = dmin[own[sel]] < np.minimum(best, max_range)[r]
+            r, bx = r[sel], bx[sel]
+            if r.size == 0:
+                continue
+            s_near = _slab(o_all, d, r, bx, B)
+            ok = s_near <= max_range
+            r, bx, s_near = r[ok], bx[ok], s_near[ok]
+            np.minimum.at(best, r, s_near)
+            hits_r.append(r)
+            hits_b.append(bx)
+            hits_s.append(s_near)
+        if hits_r:
+            ray, box, s_near = np.concatenate(hits_r), np.concatenate(hits_b), np.concatenate(hits_s)
+            win = s_near == best[ray]
+            ray, box, s_near = ray[win], box[win], s_near[win]
+            # the face hit: the box-frame coordinate closest to its half size
+            c, sn = B["cos"][box], B["sin"][box]
+            p = o_all[ray] + s_near[:, None] * d[ray] - B["center"][box]
+            pl = np.stack([c * p[:, 0] + sn * p[:, 1], -sn * p[:, 0] + c * p[:, 1], p[:, 2]], axis=1)
+            rel_face = np.abs(pl) / B["half_size"][box]
+            ax = np.argmax(rel_face, axis=1)
+            nl = np.zeros((len(ray), 3))
+            nl[np.arange(len(ray)), ax] = np.sign(pl[np.arange(len(ray)), ax])
+            normal[ray] = np.stack([c * nl[:, 0] - sn * nl[:, 1], sn * nl[:, 0] + c * nl[:, 1], nl[:, 2]], axis=1)
+            material[ray] = B["material"][box]
 
     # -- cylinders -------------------------------------------------------------------------
     C = cache["cylinders"]
@@ -235,11 +233,50 @@ def cast_rays(world: World, origins, directions, max_range: float = 100.0,
         normal[ray] = nrm
         material[ray] = C["material"][cyl]
 
+    # -- terrain last, only up to the nearest primitive hit -------------------------------------
+    idx, s_t, gx, gy = _terrain_hits(world, o_all, d, np.minimum(best, max_range), terrain_iterations,
+                                     terrain_tol)
+    closer = s_t < best[idx]
+    idx, s_t, gx, gy = idx[closer], s_t[closer], gx[closer], gy[closer]
+    if idx.size:
+        best[idx] = s_t
+        nz = np.stack([-gx, -gy, np.ones_like(gx)], axis=1)
+        normal[idx] = nz / np.linalg.norm(nz, axis=1, keepdims=True)
+        p = o_all[idx] + s_t[:, None] * d[idx]
+        material[idx] = _terrain_materials(world, p, mat_index)
+
     best[best > max_range] = np.inf
     miss = ~np.isfinite(best)
     normal[miss] = 0.0
     material[miss] = -1
     return RayHits(best, normal, material, names)
+
+
+def _slab(o: np.ndarray, d: np.ndarray, ray: np.ndarray, box: np.ndarray, B: dict) -> np.ndarray:
+    """Slab test of rays ``ray`` against boxes ``box`` (pairs), in float32: the entry range
+    ``s_near`` of each pair, ``inf`` where the ray misses the box or starts inside it."""
+    f32 = np.float32
+    c = B["cos32"][box]
+    sn = B["sin32"][box]
+    ctr = B["center32"][box]
+    hs = B["half32"][box]
+    oo = o[ray].astype(f32)
+    dd = d[ray].astype(f32)
+    ocx, ocy, ocz = oo[:, 0] - ctr[:, 0], oo[:, 1] - ctr[:, 1], oo[:, 2] - ctr[:, 2]
+    comps = ((c * ocx + sn * ocy, c * dd[:, 0] + sn * dd[:, 1], hs[:, 0]),
+             (c * ocy - sn * ocx, c * dd[:, 1] - sn * dd[:, 0], hs[:, 1]),
+             (ocz, dd[:, 2], hs[:, 2]))
+    near = np.full(len(ray), -np.inf, dtype=f32)
+    far = np.full(len(ray), np.inf, dtype=f32)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for ol, dl, h in comps:
+            inv = f32(1.0) / dl
+            s1 = (-h - ol) * inv
+            s2 = (h - ol) * inv
+            np.maximum(near, np.fmin(s1, s2), out=near)
+            np.minimum(far, np.fmax(s1, s2), out=far)
+    ok = (near <= far) & (near > 1e-6)
+    return np.where(ok, near.astype(float), np.inf)
 
 
 def _elevation_bounds(z_lo: np.ndarray, z_hi: np.ndarray, dist: np.ndarray, reach: np.ndarray,
@@ -269,6 +306,10 @@ def _world_arrays(world: World, mat_index: dict) -> dict:
         "footprint": np.array([bx.footprint() for bx in world.boxes]).reshape(-1, 4, 2),
         "material": np.array([mat_index[m] for m in b["material"]], dtype=np.int16),
     }
+    boxes["cos32"] = boxes["cos"].astype(np.float32)
+    boxes["sin32"] = boxes["sin"].astype(np.float32)
+    boxes["center32"] = boxes["center"].astype(np.float32)
+    boxes["half32"] = boxes["half_size"].astype(np.float32)
     c = world.cylinder_arrays()
     cyls = dict(c)
     cyls["material"] = np.array([mat_index[m] for m in c["material"]], dtype=np.int16)
@@ -297,63 +338,81 @@ def _terrain_hits(world: World, o: np.ndarray, d: np.ndarray, s_max: np.ndarray,
                   tol: float):
     """First roots of ``f(s) = o_z + s d_z - h(o_xy + s d_xy)`` in (0, s_max].
 
-    Returns (ray indices, ranges, dh/dx, dh/dy at the hits) of the rays that hit the ground.
+    Start: the plane through the ground below each origin, refined by two Newton steps on the
+    hill alone (cheap); then safeguarded Newton steps on the full height field, each on the
+    rays that have not converged yet. Returns (ray indices, ranges, dh/dx, dh/dy at the hits)
+    of the rays that hit the ground.
     """
     terrain = world.terrain
     empty = np.zeros(0)
-    h_lo, h_hi = terrain.height_range()
-    # Rays that stay above the highest ground within their range cannot hit it.
+    # Rays that stay above the highest ground along their way cannot hit it.
     z_end = o[:, 2] + s_max * d[:, 2]
+    h_hi = terrain.height_upper_bound(o[:, 0], o[:, 0] + s_max * d[:, 0])
     cand = np.nonzero(np.minimum(o[:, 2], z_end) <= h_hi)[0]
     if cand.size == 0:
         return cand, empty, empty, empty
-    oc, dc, smax = o[cand], d[cand], s_max[cand]
+    ox, oy, oz = (np.ascontiguousarray(o[cand, i]) for i in range(3))
+    dx, dy, dz = (np.ascontiguousarray(d[cand, i]) for i in range(3))
+    smax = s_max[cand]
     if terrain.flat:
         with np.errstate(divide="ignore", invalid="ignore"):
-            s = -oc[:, 2] / dc[:, 2]
-        good = (dc[:, 2] < 0) & (s > 0) & (s <= smax)
+            s = -oz / dz
+        good = (dz < 0) & (s > 0) & (s <= smax)
         zeros = np.zeros(int(good.sum()))
         return cand[good], s[good], zeros, zeros
-    h0 = terrain.height(oc[:, 0], oc[:, 1])
-    f0 = oc[:, 2] - h0
+    # initial guess: the ground plane below the (mean) origin, then Newton on the hill (plus
+    # that local offset) only, which is cheap
+    H, x0, w = terrain.hill_height, terrain.hill_x, terrain.hill_width
+    om = o.mean(axis=0) if o.strides[0] != 0 else o[0]
+    h0 = float(terrain.height(om[0], om[1]))
+    offset = h0 - H / 2.0 * (1.0 + np.tanh((om[0] - x0) / w))
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(dc[:, 2] < -1e-6, -f0 / dc[:, 2], smax)
+        s = np.where(dz < -1e-6, (h0 - oz) / dz, smax)
     s = np.clip(s, 0.0, smax)
+    for _ in range(2):
+        th = np.tanh((ox + s * dx - x0) / w)
+        g = oz + s * dz - H / 2.0 * (1.0 + th) - offset
+        gp = dz - H / (2.0 * w) * (1.0 - th * th) * dx
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.where(gp < -1e-9, g / gp, 0.0)
+        s = np.clip(s - step, 0.0, smax)
     m = len(cand)
+    idx = np.arange(m)
     lo = np.zeros(m)
     hi = np.full(m, np.inf)
-    active = np.arange(m)
-    done_s = np.full(m, np.inf)
-    done_gx = np.zeros(m)
-    done_gy = np.zeros(m)
+    out_s = np.full(m, np.inf)
+    out_gx = np.zeros(m)
+    out_gy = np.zeros(m)
     for _ in range(iterations):
-        if active.size == 0:
+        if idx.size == 0:
             break
-        sa = s[active]
-        x = oc[active, 0] + sa * dc[active, 0]
-        y = oc[active, 1] + sa * dc[active, 1]
+        x = ox + s * dx
+        y = oy + s * dy
         h, gx, gy = terrain.height_and_gradient(x, y)
-        f = oc[active, 2] + sa * dc[active, 2] - h
-        fp = dc[active, 2] - gx * dc[active, 0] - gy * dc[active, 1]
-        conv = np.abs(f) < tol
-        ca = active[conv]
-        done_s[ca] = sa[conv]
-        done_gx[ca] = gx[conv]
-        done_gy[ca] = gy[conv]
-        above = f > 0
-        la = np.where(above, np.maximum(lo[active], sa), lo[active])
-        ha = np.where(~above, np.minimum(hi[active], sa), hi[active])
-        lo[active] = la
-        hi[active] = ha
+        f = oz + s * dz - h
+        fp = dz - gx * dx - gy * dy
         with np.errstate(divide="ignore", invalid="ignore"):
-            s_new = sa - f / fp
-        bad = ~np.isfinite(s_new) | (s_new <= la) | (s_new >= ha)
-        bisect = np.where(np.isfinite(ha), (la + ha) / 2.0,
-                          np.minimum(2.0 * np.maximum(sa, 1.0), smax[active]))
-        s_new = np.where(bad, bisect, s_new)
-        # Rays at the end of their range with the ground still below them: give up.
-        hopeless = above & (sa >= smax[active] - 1e-9)
-        s[active] = np.clip(s_new, 0.0, smax[active])
-        active = active[~conv & ~hopeless]
-    good = np.isfinite(done_s) & (done_s > 1e-6) & (done_s <= smax)
-    return cand[good], done_s[good], done_gx[good], done_gy[good]
+            s_new = s - f / fp
+        # |f| < tol: one more Newton step lands within ~f^2 of the root (quadratic convergence)
+        conv = (np.abs(f) < tol) & np.isfinite(s_new) & (np.abs(s_new - s) < 0.05)
+        if np.any(conv):
+            out_s[idx[conv]] = s_new[conv]
+            out_gx[idx[conv]] = gx[conv]
+            out_gy[idx[conv]] = gy[conv]
+        above = f > 0
+        lo = np.where(above, np.maximum(lo, s), lo)
+        hi = np.where(above, hi, np.minimum(hi, s))
+        bad = ~np.isfinite(s_new) | (s_new <= lo) | (s_new >= hi)
+        if np.any(bad):
+            bis = np.where(np.isfinite(hi), (lo + hi) / 2.0, np.minimum(2.0 * np.maximum(s, 1.0), smax))
+            s_new = np.where(bad, bis, s_new)
+        # rays at the end of their range with the ground still below them give up
+        keep = ~conv & ~(above & (s >= smax - 1e-9))
+        s_new = np.clip(s_new, 0.0, smax)
+        if not np.all(keep):
+            idx, s, lo, hi = idx[keep], s_new[keep], lo[keep], hi[keep]
+            ox, oy, oz, dx, dy, dz, smax = (a[keep] for a in (ox, oy, oz, dx, dy, dz, smax))
+        else:
+            s = s_new
+    good = np.isfinite(out_s) & (out_s > 1e-6) & (out_s <= s_max[cand])
+    return cand[good], out_s[good], out_gx[good], out_gy[good]

@@ -401,6 +401,16 @@ class Terrain:
         hi = self.hill_height + amp + (self.curb_height if self.road is not None else 0.0)
         return lo, hi
 
+    def height_upper_bound(self, x_min, x_max) -> np.ndarray:
+        """Conservative upper bound of ``h(x, y)`` over ``x in [x_min, x_max]`` and any y [m]
+        (the hill rises monotonically with x), vectorised."""
+        x_max = np.maximum(np.asarray(x_min, dtype=float), np.asarray(x_max, dtype=float))
+        if self.flat:
+            return np.zeros(np.shape(x_max))
+        amp = float(np.sum(np.abs(self.waves[:, 0])))
+        extra = amp + (self.curb_height if self.road is not None else 0.0)
+        return self.hill_height / 2.0 * (1.0 + np.tanh((x_max - self.hill_x) / self.hill_width)) + extra
+
     def max_slope(self) -> float:
         """An upper bound of ``|grad h|`` away from curbs [m/m]."""
         if self.flat:
