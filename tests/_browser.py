@@ -1,0 +1,135 @@
+"""A real browser for the tests: Debian's Chromium driven by Playwright for Python.
+
+Playwright is used with the system Chromium (``executable_path``); no browser is downloaded.
+Every launch gets a fresh profile, and every request that does not go to loopback is refused and
+recorded, so a page that would need the network fails its test instead of touching it.
+
+Without Chromium (or without the ``playwright`` package) the browser tests skip, saying how to
+enable them -- except in CI (``CI=true``), where they fail: CI installs Chromium
+(``environment/apt-packages.txt``) and must run them.
+"""
+
+from __future__ import annotations
+
+import functools
+import http.server
+import os
+import shutil
+import socket
+import tempfile
+import threading
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import pytest
+
+from .conftest import REPO
+
+ARTIFACTS = REPO / "test-artifacts"
+ENABLE = ("the browser tests need Debian's Chromium and the playwright Python package: "
+          "as root `apt-get install -y chromium` (the package list is environment/apt-packages.txt), "
+          "and `pip install -e '.[test]'` (make test does it)")
+FLAGS = ["--headless", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         "--disable-dev-shm-usage"]
+
+
+def chromium_path() -> str | None:
+    for candidate in (os.environ.get("CHROMIUM"), "/usr/bin/chromium", shutil.which("chromium"),
+                      shutil.which("chromium-browser")):
+        if candidate and os.access(candidate, os.X_OK):
+            return candidate
+    return None
+
+
+def require_browser() -> str:
+    """The Chromium executable; skips (fails in CI) when Chromium or playwright is missing."""
+    missing = []
+    path = chromium_path()
+    if path is None:
+        missing.append("no Chromium at /usr/bin/chromium")
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        missing.append("the playwright package is not installed")
+    if missing:
+        message = f"BROWSER TESTS NOT RUN ({'; '.join(missing)}): {ENABLE}"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(message)
+        pytest.skip(message)
+    return path
+
+
+def _loopback(url: str) -> bool:
+    parts = urlsplit(url)
+    if parts.scheme in ("data", "blob", "about", "chrome", "chrome-extension"):
+        return True
+    host = (parts.hostname or "").lower()
+    return host in ("localhost", "::1") or host.startswith("127.")
+
+
+@dataclass
+class Browser:
+    context: object                              # playwright BrowserContext
+    blocked: list[str] = field(default_factory=list)   # requests refused: not to loopback
+
+
+@contextmanager
+def chromium():
+    """A fresh headless Chromium (its own profile directory) with off-loopback requests refused."""
+    executable = require_browser()
+    from playwright.sync_api import sync_playwright
+
+    args = FLAGS + (["--no-sandbox"] if os.geteuid() == 0 else [])
+    with tempfile.TemporaryDirectory(prefix="chromium-profile-") as profile, sync_playwright() as p:
+        # launch_persistent_context passes the fresh profile as --user-data-dir
+        context = p.chromium.launch_persistent_context(
+            profile, executable_path=executable, headless=True, args=args,
+            viewport={"width": 1280, "height": 900})
+        browser = Browser(context)
+
+        def guard(route):
+            if _loopback(route.request.url):
+                route.continue_()
+            else:
+                browser.blocked.append(route.request.url)
+                route.abort("blockedbyclient")
+
+        context.route("**/*", guard)
+        try:
+            yield browser
+        finally:
+            context.close()
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class _QuietHandler(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, *args) -> None:  # keep the test output readable
+        pass
+
+
+@contextmanager
+def static_server(folder: Path):
+    """Serve ``folder`` on a free loopback port in a thread; yields the base URL."""
+    handler = functools.partial(_QuietHandler, directory=str(folder))
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", free_port()), handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}"
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join(timeout=10)
+
+
+def artifact(name: str) -> Path:
+    ARTIFACTS.mkdir(exist_ok=True)
+    return ARTIFACTS / name
