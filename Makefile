@@ -21,12 +21,14 @@ ALLOW_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root,)
 
 STAMP := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 
-.PHONY: setup lab test test-fast release autograde feedback clean help
+.PHONY: setup lab test test-fast release autograde feedback clean help book book-serve
 
 help:
 	@echo "make lab        open JupyterLab on the course (sets up .venv on first use)"
 	@echo "make test       run every test: library, data, notebooks, nbgrader pipeline"
 	@echo "make test-fast  the tests that execute no notebook (a quick check while editing)"
+	@echo "make book       build the self-study book into _build/html (reuses the lecture runs of make test)"
+	@echo "make book-serve serve the built book on http://127.0.0.1:8000 (BOOK_PORT=...)"
 	@echo "make release    regenerate exercises/ from solutions/ with nbgrader"
 	@echo "make autograde ASSIGNMENT=m00_foundations   grade course/submitted/*/ASSIGNMENT"
 	@echo "make feedback  ASSIGNMENT=m00_foundations   HTML feedback into course/feedback/"
@@ -35,7 +37,7 @@ help:
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
-	$(BIN)/python -m pip install -e '.[test]'
+	$(BIN)/python -m pip install -e '.[test,book]'
 	rm -f $(VENV)/.installed-*
 	touch $@
 
@@ -49,6 +51,15 @@ test: setup
 
 test-fast: setup
 	$(BIN)/python -m pytest -n $(JOBS) -m "not notebook" $(PYTEST_ARGS)
+
+# The book: book/build.py stages the notebooks into _build/book_src and runs Sphinx (book/conf.py).
+book: setup
+	$(BIN)/python book/build.py $(if $(BOOK_ARGS),-- $(BOOK_ARGS),)
+
+BOOK_PORT ?= 8000
+book-serve:
+	@test -f _build/html/index.html || { echo "no book yet: run make book"; exit 2; }
+	$(BIN)/python -m http.server $(BOOK_PORT) --bind 127.0.0.1 --directory _build/html
 
 release: setup
 	cd course && for a in $$(ls ../solutions); do \
