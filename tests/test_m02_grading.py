@@ -313,3 +313,22 @@ def test_row_vector_slip_is_diagnosed_with_the_ate():
         return s * np.asarray(est_xyz) @ R + t
     texts = _fails_with("m02.align_trajectory", align_trajectory, "points are rows", groups=("basic",))
     assert "evo's after SE(3) alignment" in texts[0]
+
+
+def test_a_reflecting_umeyama_is_named_in_the_alignment_message():
+    """A correct align_trajectory on top of a umeyama without the sign correction fails on the
+    flat drive, and the message sends the student back to umeyama."""
+    def naive_umeyama(src, dst, with_scale=False):
+        X, Y = _validate(src, dst)
+        U, D, Vt = np.linalg.svd((Y - Y.mean(0)).T @ (X - X.mean(0)))
+        if not _rank_ok(D):
+            raise ValueError("degenerate")
+        R = U @ Vt
+        s = float(D.sum() / np.sum((X - X.mean(0)) ** 2)) if with_scale else 1.0
+        return R, Y.mean(0) - s * R @ X.mean(0), s
+
+    def align_trajectory(gt_xyz, est_xyz, with_scale=False):
+        R, t, s = naive_umeyama(est_xyz, gt_xyz, with_scale)
+        return s * np.asarray(est_xyz) @ R.T + t
+    texts = _fails_with("m02.align_trajectory", align_trajectory, m02.UMEYAMA_REFLECTS, groups=("hidden",))
+    assert "flat drive" in texts[0]

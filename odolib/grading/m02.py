@@ -353,6 +353,15 @@ def _like_no_refit(got, exp, case) -> bool:
     return 1e-6 < err < 2e-2
 
 
+UMEYAMA_REFLECTS = ("the transform your function applied is a reflection (det = -1). It comes from "
+                    "your umeyama, which this function calls: give it Umeyama's sign correction "
+                    "S = diag(1, 1, det(U)·det(V)) and check that its own tests pass.")
+
+
+def _ransac_reflects(got, exp, case) -> bool:
+    return _is_reflection(got, exp, case)
+
+
 ALL_POINTS = ("your estimate is the least-squares fit of all pairs, wrong correspondences "
               "included: a single wrong pair pulls the whole fit. Fit minimal samples of 3 pairs, "
               "keep the hypothesis with the most inliers, then refit on its inliers.")
@@ -366,6 +375,7 @@ register(Exercise(
     groups={"basic": lambda rng: _ransac_basic(rng), "hidden": lambda rng: _ransac_hidden(rng)},
     compare=_compare_ransac,
     mistakes=[
+        Mistake(UMEYAMA_REFLECTS, detect=_ransac_reflects),
         Mistake(ALL_POINTS, wrong=_all_points),
         Mistake(ALL_POINTS, detect=_like_all_points),
         Mistake(NO_REFIT, wrong=functools.partial(_ransac_variant, refit=False)),
@@ -473,6 +483,19 @@ def evo_alignment(gt_xyz, est_xyz, with_scale: bool = False) -> tuple[np.ndarray
     return _evo_alignment(gt.tobytes(), est.tobytes(), len(gt), bool(with_scale))
 
 
+def _planar_mirror_pair(rng, gt_flat, noise: float = 0.01):
+    """A flat drive and its planar odometry estimate, both with independent height noise, drawn
+    until the naive formula (no sign correction) returns a reflection for est -> gt."""
+    for _ in range(200):
+        est = _odometry_estimate(rng, gt_flat, noise=0.0, frame=(g.rot_z(rng.uniform(-3, 3)),
+                                                                 np.r_[rng.normal(scale=20.0, size=2), 0.0]))
+        gt = gt_flat + np.c_[np.zeros((len(gt_flat), 2)), rng.normal(scale=noise, size=len(gt_flat))]
+        est[:, 2] = rng.normal(scale=noise, size=len(est))
+        if _naive_det(est, gt) < 0:
+            return gt, est
+    raise RuntimeError("no reflecting draw found")  # pragma: no cover
+
+
 def _align_case(description, gt, est, with_scale=None) -> Case:
     kwargs = {} if with_scale is None else {"with_scale": with_scale}
     aligned, ate_evo = evo_alignment(gt, est, bool(with_scale))
@@ -507,6 +530,16 @@ def _align_gt_onto_est(gt_xyz, est_xyz, with_scale=False):
     return s * np.asarray(gt_xyz) @ R.T + t
 
 
+def _align_reflects(got, exp, case) -> bool:
+    """Whether the map from the estimate to the student's result is a mirror (det < 0)."""
+    est = np.asarray(case.args[1], dtype=float)
+    res = np.asarray(got, dtype=float)
+    if res.shape != est.shape or not np.all(np.isfinite(res)):
+        return False
+    A = np.linalg.lstsq(np.c_[est, np.ones(len(est))], res, rcond=None)[0][:3]
+    return bool(np.linalg.det(A) < 0)
+
+
 def _align_centroids(gt_xyz, est_xyz, with_scale=False):
     est = np.asarray(est_xyz, float)
     return est - est.mean(0) + np.asarray(gt_xyz, float).mean(0)
@@ -518,6 +551,7 @@ register(Exercise(
     groups={"basic": lambda rng: _align_basic(rng), "hidden": lambda rng: _align_hidden(rng)},
     compare=lambda got, exp: compare_arrays(got, exp, atol=1e-6, rtol=1e-9),
     mistakes=[
+        Mistake(UMEYAMA_REFLECTS, detect=_align_reflects),
         Mistake("points are rows: rotate them with est_xyz @ R.T (that is, (R @ est_xyz.T).T); "
                 "est_xyz @ R applies the inverse rotation.", wrong=_align_rows_wrong),
         Mistake("with_scale=True must estimate and apply the scale (a Sim(3) alignment): "
@@ -566,13 +600,12 @@ def _align_hidden(rng):
     gt4 = _drive(rng, 120) + [4.0e5, 5.4e6, 500.0]
     gt5 = _drive(rng, 150)
     line = np.outer(np.arange(50.0), [0.8, 0.6, 0.0])
-    planar_est = _odometry_estimate(rng, gt2, noise=0.0)
-    planar_est[:, 2] = 0.0  # a planar estimate of a planar drive: both sets lie in a plane
+    planar_gt, planar_est = _planar_mirror_pair(rng, gt2)
     return [
         _align_case("a monocular estimate at scale 0.3 with with_scale=False: an SE(3) alignment "
                     "only, the scale stays", gt1, _odometry_estimate(rng, gt1, scale=0.3), with_scale=False),
-        _align_case("a planar drive with a planar estimate (z = 0 everywhere: the cross-covariance "
-                    "has rank 2)", gt2, planar_est),
+        _align_case("a flat drive, ground truth and a planar estimate each with 1 cm height noise: "
+                    "here the naive formula R = U Vᵀ mirrors the estimate", planar_gt, planar_est),
         _align_case("a 300 m drive over a hill, drifting estimate at scale 2.2, Sim(3)", gt3,
                     _odometry_estimate(rng, gt3, scale=2.2), with_scale=True),
         _align_case("ground truth in UTM-like coordinates (x = 400 km, y = 5400 km), SE(3)", gt4,
