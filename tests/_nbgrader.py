@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import shutil
 import subprocess
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -58,6 +60,19 @@ class Course:
         (folder / "timestamp.txt").write_text("2026-01-01 12:00:00.000000 UTC")
 
 
+def sandbox_config() -> str:
+    """Config lines for a temporary course: grading runs in the sandbox (as the course config
+    says) where it is available; where it is not (no bubblewrap, no root or user namespaces),
+    the pipeline tests grade without it and warn -- except in CI, which must have it."""
+    from odolib.grading.sandbox import status
+
+    st = status()
+    if st.available or os.environ.get("CI", "").lower() == "true":
+        return ""
+    warnings.warn(f"grading WITHOUT the sandbox in this test run: {st.reason}", stacklevel=2)
+    return "c.GradingExecute.allow_unsandboxed = True\n"
+
+
 def make_course(tmp: Path, modules: list[str]) -> Course:
     root = tmp / "course"
     (root / "source").mkdir(parents=True)
@@ -71,7 +86,8 @@ def make_course(tmp: Path, modules: list[str]) -> Course:
         "c.CourseDirectory.source_directory = 'source'\n"
         "c.CourseDirectory.release_directory = 'release'\n"
         f"c.CourseDirectory.db_url = 'sqlite:///{root / 'gradebook.db'}'\n"
-        f"c.Exchange.root = {str(tmp / 'exchange')!r}\n")
+        f"c.Exchange.root = {str(tmp / 'exchange')!r}\n"
+        + sandbox_config())
     return Course(root)
 
 
