@@ -21,7 +21,7 @@ ALLOW_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root,)
 
 STAMP := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 
-.PHONY: setup lab test test-fast release autograde feedback clean help book book-serve
+.PHONY: setup lab test test-fast release autograde feedback clean help book book-serve integrity sandbox
 
 help:
 	@echo "make lab        open JupyterLab on the course (sets up .venv on first use)"
@@ -30,7 +30,10 @@ help:
 	@echo "make book       build the self-study book into _build/html (reuses the lecture runs of make test)"
 	@echo "make book-serve serve the built book on http://127.0.0.1:8000 (BOOK_PORT=...)"
 	@echo "make release    regenerate exercises/ from solutions/ with nbgrader"
-	@echo "make autograde ASSIGNMENT=m00_foundations   grade course/submitted/*/ASSIGNMENT"
+	@echo "make autograde ASSIGNMENT=m00_foundations   grade course/submitted/*/ASSIGNMENT in the sandbox,"
+	@echo "               JOBS=N workers [SHARD=K/M] [FORCE=1] [UNSANDBOXED=1]; writes course/integrity/"
+	@echo "make integrity ASSIGNMENT=m00_foundations   the integrity report alone (course/integrity/)"
+	@echo "make sandbox    can grading kernels be sandboxed here? (and the limits in force)"
 	@echo "make feedback  ASSIGNMENT=m00_foundations   HTML feedback into course/feedback/"
 	@echo "make clean      remove build and test artifacts (keeps .venv, the gradebook, submissions)"
 
@@ -67,7 +70,15 @@ release: setup
 
 autograde: setup
 	@test -n "$(ASSIGNMENT)" || { echo "usage: make autograde ASSIGNMENT=m00_foundations"; exit 2; }
-	cd course && $(BIN)/nbgrader autograde $(ASSIGNMENT)
+	cd course && $(BIN)/python -m odolib.grading.shard $(ASSIGNMENT) --jobs $(JOBS) \
+	  $(if $(SHARD),--shard $(SHARD)) $(if $(FORCE),--force) $(if $(UNSANDBOXED),--unsandboxed)
+
+integrity: setup
+	@test -n "$(ASSIGNMENT)" || { echo "usage: make integrity ASSIGNMENT=m00_foundations"; exit 2; }
+	cd course && $(BIN)/python -m odolib.grading.integrity $(ASSIGNMENT)
+
+sandbox: setup
+	$(BIN)/python -m odolib.grading.sandbox
 
 feedback: setup
 	@test -n "$(ASSIGNMENT)" || { echo "usage: make feedback ASSIGNMENT=m00_foundations"; exit 2; }
