@@ -161,14 +161,17 @@ def test_missing_rank_check_fails_on_collinear_points():
     assert "should raise ValueError" in texts[0]
 
 
-@pytest.mark.parametrize("shortcut", ["cv2", "scipy", "procrustes"])
+@pytest.mark.parametrize("shortcut", ["cv2", "scipy", "procrustes", "evo"])
 def test_umeyama_shortcuts_are_refused(shortcut):
     import cv2
+    from evo.core.geometry import umeyama_alignment
     from scipy.linalg import orthogonal_procrustes
     from scipy.spatial.transform import Rotation
 
     def umeyama(src, dst, with_scale=False):
         X, Y = np.asarray(src, float), np.asarray(dst, float)
+        if shortcut == "evo":
+            return umeyama_alignment(X.T, Y.T, with_scale)
         if shortcut == "cv2":
             M, s = cv2.estimateAffine3D(X, Y, force_rotation=True)
             return M[:, :3], M[:, 3], s
