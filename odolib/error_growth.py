@@ -11,7 +11,8 @@ Technical Report UCAM-CL-TR-696, 2007 (the t² and t³ laws, angle and velocity 
 J. Borenstein and L. Feng, IEEE Trans. Robotics and Automation 12(6), 1996 (systematic
 wheel-odometry errors).
 
-All functions are vectorised over ``t`` (or ``distance``) and return arrays of its shape.
+All functions are vectorised: ``t`` (or ``distance``) and the error parameters may be scalars or
+arrays that broadcast together (e.g. one bias per simulated run).
 
 ==================================  =====================================  ===============
 error source                        position error                          growth
@@ -47,6 +48,10 @@ __all__ = [
 GRAVITY = 9.81
 
 
+def _param(name: str, value) -> np.ndarray:
+    return as_array(name, value)
+
+
 def _times(name: str, t) -> np.ndarray:
     arr = as_array(name, t)
     if np.any(arr < 0):
@@ -54,7 +59,7 @@ def _times(name: str, t) -> np.ndarray:
     return arr
 
 
-def heading_error_lateral_offset(distance, heading_error: float) -> np.ndarray:
+def heading_error_lateral_offset(distance, heading_error) -> np.ndarray:
     """Lateral offset [m] after driving ``distance`` [m] straight with a constant heading error.
 
     distance: travelled distance s >= 0 [m], any shape
@@ -62,19 +67,19 @@ def heading_error_lateral_offset(distance, heading_error: float) -> np.ndarray:
     returns: s sin δψ [m] (positive to the left for δψ > 0)
     """
     s = _times("distance", distance)
-    return s * np.sin(float(heading_error))
+    return s * np.sin(_param("heading_error", heading_error))
 
 
-def gyro_bias_heading_error(t, bias: float) -> np.ndarray:
+def gyro_bias_heading_error(t, bias) -> np.ndarray:
     """Heading error [rad] of an integrated gyro with a constant bias: δψ(t) = b_g t.
 
     t: time since the start of the integration [s] (>= 0), any shape
     bias: gyro bias b_g [rad/s]
     """
-    return _times("t", t) * float(bias)
+    return _times("t", t) * _param("bias", bias)
 
 
-def gyro_bias_lateral_error(t, bias: float, speed: float) -> np.ndarray:
+def gyro_bias_lateral_error(t, bias, speed) -> np.ndarray:
     """Lateral position error [m] of a vehicle driving straight at ``speed`` whose heading comes
     from a gyro with a constant bias (the distance itself being right, e.g. from the wheels).
 
@@ -83,19 +88,19 @@ def gyro_bias_lateral_error(t, bias: float, speed: float) -> np.ndarray:
     t: time [s] (>= 0); bias: b_g [rad/s]; speed: v [m/s]
     """
     t = _times("t", t)
-    return 0.5 * float(speed) * float(bias) * t**2
+    return 0.5 * _param("speed", speed) * _param("bias", bias) * t**2
 
 
-def accel_bias_position_error(t, bias: float) -> np.ndarray:
+def accel_bias_position_error(t, bias) -> np.ndarray:
     """Position error [m] along the axis of a constant accelerometer bias: δp(t) = ½ b_a t².
 
     t: time [s] (>= 0); bias: b_a [m/s²]
     """
     t = _times("t", t)
-    return 0.5 * float(bias) * t**2
+    return 0.5 * _param("bias", bias) * t**2
 
 
-def tilt_bias_position_error(t, bias: float, gravity: float = GRAVITY) -> np.ndarray:
+def tilt_bias_position_error(t, bias, gravity=GRAVITY) -> np.ndarray:
     """Horizontal position error [m] caused by a constant roll or pitch gyro bias.
 
     The attitude tilts by δθ(t) = b_g t, so the subtraction of gravity leaves g sin δθ ≈ g b_g t in
@@ -105,33 +110,33 @@ def tilt_bias_position_error(t, bias: float, gravity: float = GRAVITY) -> np.nda
     t: time [s] (>= 0); bias: b_g [rad/s] about a horizontal axis; gravity: g [m/s²]
     """
     t = _times("t", t)
-    return float(gravity) * float(bias) * t**3 / 6.0
+    return _param("gravity", gravity) * _param("bias", bias) * t**3 / 6.0
 
 
-def angle_random_walk_std(t, arw: float) -> np.ndarray:
+def angle_random_walk_std(t, arw) -> np.ndarray:
     """Standard deviation [rad] of the heading integrated from white gyro noise: σ_ψ = N √t.
 
     t: time [s] (>= 0); arw: angle random walk N [rad/√s] (the noise density of the gyro; a
     sample standard deviation σ at rate f corresponds to N = σ / √f)
     """
-    return float(arw) * np.sqrt(_times("t", t))
+    return _param("arw", arw) * np.sqrt(_times("t", t))
 
 
-def angle_random_walk_lateral_std(t, arw: float, speed: float) -> np.ndarray:
+def angle_random_walk_lateral_std(t, arw, speed) -> np.ndarray:
     """Standard deviation [m] of the lateral error of a vehicle driving straight at ``speed``
     with a heading integrated from white gyro noise: σ_y = v N t^{3/2} / √3.
 
     (δy = v ∫ δψ dτ with δψ a Wiener process of intensity N²: Var = v² N² t³ / 3.)
     """
     t = _times("t", t)
-    return float(speed) * float(arw) * t**1.5 / np.sqrt(3.0)
+    return _param("speed", speed) * _param("arw", arw) * t**1.5 / np.sqrt(3.0)
 
 
-def velocity_random_walk_position_std(t, vrw: float) -> np.ndarray:
+def velocity_random_walk_position_std(t, vrw) -> np.ndarray:
     """Standard deviation [m] of the position integrated twice from white accelerometer noise:
     σ_p = σ_v t^{3/2} / √3 (Woodman 2007).
 
     t: time [s] (>= 0); vrw: velocity random walk σ_v [m/s/√s] (the accelerometer's noise density)
     """
     t = _times("t", t)
-    return float(vrw) * t**1.5 / np.sqrt(3.0)
+    return _param("vrw", vrw) * t**1.5 / np.sqrt(3.0)

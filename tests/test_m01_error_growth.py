@@ -83,3 +83,13 @@ def test_bad_times_are_rejected(fn, args):
         fn(np.array([0.0, np.nan]), *args)
     with pytest.raises(TypeError):
         fn("ten seconds", *args)
+
+
+def test_parameters_broadcast_with_times():
+    biases = np.array([0.001, -0.002, 0.003])
+    out = eg.gyro_bias_heading_error(10.0, biases)
+    assert np.allclose(out, biases * 10.0)
+    grid = eg.accel_bias_position_error(np.array([[1.0], [2.0]]), biases)
+    assert grid.shape == (2, 3) and np.allclose(grid[1], 0.5 * biases * 4.0)
+    with pytest.raises(ValueError, match="bias: contains 1 non-finite"):
+        eg.accel_bias_position_error(1.0, np.nan)
