@@ -89,7 +89,7 @@ def _candidate_pairs(order: np.ndarray, az_sorted: np.ndarray, centre_az: np.nda
 
 
 def cast_rays(world: World, origins, directions, max_range: float = 100.0,
-              terrain_iterations: int = 8, terrain_tol: float = 3e-3) -> RayHits:
+              terrain_iterations: int = 16, terrain_tol: float = 3e-3) -> RayHits:
     """First hits of rays with the world.
 
     world: the scene.
