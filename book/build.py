@@ -145,23 +145,29 @@ def load_bibliography(path: Path) -> list[BibEntry]:
 def match_reference(text: str, entries: list[BibEntry]) -> str | None:
     """The key of the bibliography entry a free-text reference describes, or None.
 
-    A match needs the year (one year off is accepted when the title matches well: editions and
-    conference versions) and most of the title's significant words, or some of them together
-    with the first author's surname.
+    A match needs the year and either most of a long title or an author's name with some of the
+    title (one year off, or no year, is accepted with the author and nearly all of the title:
+    editions, conference versions); an entry without a year needs nearly all of its title.
     """
     folded = _fold(text)
     years = {int(y) for y in re.findall(r"\b(1[89]\d\d|20\d\d)\b", folded)}
     words = set(re.findall(r"[a-z0-9]+", folded))
     best, best_score = None, 0.0
     for entry in entries:
-        if entry.year is None or not entry.title_words:
+        if not entry.title_words:
             continue
         overlap = len(entry.title_words & words) / len(entry.title_words)
+        if entry.year is None:  # an undated source (a thesis without a year): the title must match
+            if overlap >= 0.9 and overlap + 0.5 > best_score:
+                best, best_score = entry.key, overlap + 0.5
+            continue
         first = bool(entry.surnames) and all(part in words for part in entry.surnames[0].split())
+        author = first or any(part in words for s in entry.surnames for part in s.split() if len(part) >= 3)
+        strong_title = overlap >= 0.75 and len(entry.title_words) >= 4
         exact_year = entry.year in years
         near_year = any(abs(entry.year - y) == 1 for y in years)
-        ok = (exact_year and (overlap >= 0.5 or (first and overlap >= 0.25))) or \
-             (near_year and first and overlap >= 0.7)
+        ok = (exact_year and (strong_title or (author and overlap >= 0.25))) or \
+             (near_year and author and overlap >= 0.7) or (not years and author and overlap >= 0.9)
         score = overlap + (0.5 if first else 0.0) + (0.2 if exact_year else 0.0)
         if ok and score > best_score:
             best, best_score = entry.key, score

@@ -417,3 +417,43 @@ def test_screenshot_of_a_lecture_with_a_plot(served):
         page.screenshot(path=str(target))
     assert width > 100, f"the plot of {path.name} did not load"
     assert target.stat().st_size > 20_000, "the screenshot is (nearly) empty"
+
+
+# ------------------------------------------------------------------------------------------------
+# the staging rules, on small examples (no build)
+
+def _build_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("book_build", REPO / "book" / "build.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("book_build", module)  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_references_are_matched_by_year_title_and_author():
+    build = _build_module()
+    entries = build.load_bibliography(REPO / "book" / "references.bib")
+    match = lambda text: build.match_reference(text, entries)  # noqa: E731
+    assert match('S. Umeyama, "Least-squares estimation of transformation parameters between two point '
+                 'patterns", IEEE TPAMI 13(4), 1991.') == "umeyama1991"
+    assert match("Besl & McKay (1992), A method for registration of 3-D shapes") == "besl1992"
+    assert match("Thrun, Burgard, Fox, Probabilistic Robotics, MIT Press, 2006") == "thrun2005"  # a year off
+    # same year, a word of the title, but not its author: no match
+    assert match("R. Siegwart, Visual odometry for rovers, 2004") is None
+    assert match("A. Nobody, An unrelated paper on cooking, 1991") is None
+
+
+def test_module_mentions_become_links_outside_code_and_math():
+    build = _build_module()
+    page = build.Page("lectures", REPO / "lectures" / "m03_x.ipynb", "lectures/m03_x.ipynb", "m03_x")
+    targets = {"m02": "lectures/m02_alignment.ipynb", "m03": "lectures/m03_x.ipynb"}
+    known = {"lectures/m02_alignment.ipynb", "exercises/m02_alignment/m02_alignment.ipynb"}
+    text = ("As module m02 showed, see `m02` and $m02$; this is m03. Do `exercises/m02_alignment/`.\n"
+            "```python\nm02 = 1\n```\n## m02 in a heading")
+    out = build.link_modules(text, page, targets, known)
+    assert "[module m02](m02_alignment.ipynb)" in out
+    assert "`m02`" in out and "$m02$" in out and "m02 = 1" in out and "## m02 in a heading" in out
+    assert "[m03]" not in out
+    assert "[`exercises/m02_alignment/`](../exercises/m02_alignment/m02_alignment.ipynb)" in out
