@@ -10,12 +10,17 @@ The course's ``GenerateFeedback.preprocessors`` therefore adds nbgrader's own
 from __future__ import annotations
 
 from nbconvert.preprocessors import Preprocessor
+from traitlets import Bool
 
 __all__ = ["StripTracebacks"]
 
 
 class StripTracebacks(Preprocessor):
     """Replace the traceback of every error output by its ``ename: evalue`` line."""
+
+    # nbconvert preprocessors are disabled unless enabled; nbgrader registers this one by name
+    # without enabling it, so it must be on by default.
+    enabled = Bool(True).tag(config=True)
 
     def preprocess_cell(self, cell, resources, index):
         if cell.get("cell_type") == "code":
