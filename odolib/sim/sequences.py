@@ -259,16 +259,18 @@ def _rng(seed: int, stream: int, *more: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, stream, *more]))
 
 
-def _lidar_worker(args) -> int:
-    """Generate and write the scans ``indices`` of a campus drive (runs in a worker process)."""
+def _lidar_worker(args, world=None, motion=None) -> int:
+    """Generate and write the scans ``indices`` of a campus drive (in a worker process, which
+    rebuilds the deterministic world and motion, or in-process with the given ones)."""
     out_dir, seed, flat_ground, times, indices = args
     from ..datasets.kitti import write_velodyne_bin
     from .lidar import Lidar
     from .motion import car_loop_motion
     from .world import urban_world
 
-    world = urban_world(seed, flat_ground=flat_ground)
-    motion = car_loop_motion(world)
+    if world is None:
+        world = urban_world(seed, flat_ground=flat_ground)
+        motion = car_loop_motion(world)
     lidar = Lidar(T_b_l=CAR_LIDAR_MOUNT)
     for k in indices:
         scan = lidar.scan(world, motion, times[k], _rng(seed, 101, k))
@@ -388,12 +390,11 @@ def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_g
     # LiDAR: KITTI odometry layout
     (out / "velodyne").mkdir(parents=True, exist_ok=True)
     n_workers = workers or _default_workers()
-    chunks = [list(range(i, len(times), n_workers)) for i in range(n_workers)]
-    jobs = [(str(out), seed, flat_ground, times, c) for c in chunks if c]
-    if len(jobs) == 1 or len(times) < 8:
-        for j in jobs:
-            _lidar_worker(j)
+    if n_workers == 1 or len(times) < 8:
+        _lidar_worker((str(out), seed, flat_ground, times, list(range(len(times)))), world, motion)
     else:
+        chunks = [list(range(i, len(times), n_workers)) for i in range(n_workers)]
+        jobs = [(str(out), seed, flat_ground, times, c) for c in chunks]
         import multiprocessing as mp
 
         with ProcessPoolExecutor(len(jobs), mp_context=mp.get_context("fork")) as pool:
