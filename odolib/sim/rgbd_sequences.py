@@ -25,15 +25,17 @@ moves at 0.38 m/s and 29 deg/s on average (TUM fr1/desk: 0.41 m/s, 23 deg/s). Na
 segment           time [s]     what happens
 ================  ===========  ==================================================================
 nominal           0 - 10       sweeps over the desks, textured scene, constant exposure
-exposure          10 - 13      same kind of motion; the exposure gain ramps to 1.6 (+10 grey
-                               levels) within 0.3 s at 10.5 s and back from 12.3 s
+exposure          10 - 13      same kind of motion; auto-exposure hunting: the gain ramps
+                               1.0 -> 1.5 -> 0.8 -> 1.6 -> 1.0 (0.3-0.4 s ramps, offsets of up
+                               to 10 grey levels): 3-7 % brightness change per frame on most
+                               frames (``DESK_EXPOSURE``)
 transition        13 - 14.2    the camera moves down to the rug (about 1.2 m/s; no condition)
 low_texture       14.2 - 17    the camera looks down on the plain sand-coloured rug only
 transition        17 - 18.2    back up to the desks (no condition)
 motion_blur       18.2 - 21.5  nominal motion, each image integrated over a 30 ms exposure
                                (7 sub-frame renders along the true motion)
-fast_motion       21.5 - 25    fast sweeps: 0.75 m/s and 56 deg/s on average, up to 130 deg/s
-                               (4 deg per frame)
+fast_motion       21.5 - 25    fast sweeps: about 0.65 m/s and 105 deg/s on average, up to
+                               250 deg/s (3 deg per frame typical, up to 8)
 ================  ===========  ==================================================================
 
 A short version (``frames=N``) keeps the first N frames (all in the nominal segment for
@@ -59,6 +61,7 @@ from .render import RenderOptions, RgbdRenderer
 
 __all__ = [
     "ExposureChange",
+    "ExposureProfile",
     "MotionBlur",
     "RgbdStreamOptions",
     "write_rgbd_stream",
@@ -108,6 +111,34 @@ class ExposureChange:
 
 
 @dataclass(frozen=True)
+class ExposureProfile:
+    """Exposure as a piecewise-linear function of time (auto-exposure hunting, flicker).
+
+    times: (K,) increasing key times [s]; gains: (K,) gains [-]; biases: (K,) offsets [grey
+    levels]. Before the first and after the last key the end values hold.
+    """
+
+    times: tuple
+    gains: tuple
+    biases: tuple
+
+    def __post_init__(self):
+        t = np.asarray(self.times, float)
+        if t.ndim != 1 or len(t) < 2 or np.any(np.diff(t) <= 0):
+            raise ValueError(f"times: expected at least 2 increasing key times, got {self.times!r}")
+        if len(self.gains) != len(t) or len(self.biases) != len(t):
+            raise ValueError(f"gains, biases: need one value per key time ({len(t)}), got "
+                             f"{len(self.gains)} and {len(self.biases)}")
+        if min(self.gains) <= 0:
+            raise ValueError(f"gains: must be > 0, got {self.gains!r}")
+
+    def at(self, t: float) -> tuple[float, float]:
+        """(gain, bias) at time t [s]."""
+        return (float(np.interp(t, self.times, self.gains)),
+                float(np.interp(t, self.times, self.biases)))
+
+
+@dataclass(frozen=True)
 class MotionBlur:
     """Motion blur between t_start and t_end [s]: each image is the mean of ``subframes``
     renders over an exposure of ``exposure`` seconds centred on the frame time."""
@@ -130,7 +161,8 @@ class RgbdStreamOptions:
     """Settings of a simulated RGB-D stream.
 
     render: the sensor model of every frame (noise, depth range, distortion, ...).
-    exposure_changes: ``ExposureChange`` intervals (their effects multiply).
+    exposure_changes: ``ExposureChange`` / ``ExposureProfile`` objects (their effects compose:
+        gains multiply).
     motion_blur: ``MotionBlur`` intervals.
     png_compression: zlib level of the PNG files (1 = fast; the images are noisy anyway).
     workers: threads that encode PNG files while the next frame renders.
@@ -279,13 +311,21 @@ def write_rgbd_stream(world, timestamps, T_w_c, camera: PinholeCamera, out_dir,
 # desk-rgbd
 # ------------------------------------------------------------------------------------------
 
+#: Auto-exposure hunting in desk-rgbd's exposure segment: ramps of 0.3-0.4 s between gains
+#: 1.5, 0.8 and 1.6 (with offsets), i.e. 3-7 % brightness change from one frame to the next on
+#: more than half of the frames of the segment.
+DESK_EXPOSURE = ExposureProfile(
+    times=(10.0, 10.4, 10.8, 11.15, 11.5, 11.9, 12.3, 12.7),
+    gains=(1.0, 1.5, 1.5, 0.8, 0.8, 1.6, 1.6, 1.0),
+    biases=(0.0, 8.0, 8.0, -5.0, -5.0, 10.0, 10.0, 0.0))
+
 #: The named segments of desk-rgbd (times in seconds from the first frame).
 DESK_SEGMENTS = (
     {"name": "nominal", "t_start": 0.0, "t_end": 10.0,
      "description": "sweeps over the desks, textured scene, constant exposure"},
     {"name": "exposure", "t_start": 10.0, "t_end": 13.0,
-     "description": "global exposure change: gain 1.6 and +10 grey levels from 10.5 s to 12.3 s "
-                    "(0.3 s ramps)"},
+     "description": "auto-exposure hunting: the gain ramps between 1.0, 1.5, 0.8 and 1.6 "
+                    "(0.3-0.4 s ramps, 3-7 % brightness change per frame on most frames)"},
     {"name": "transition", "t_start": 13.0, "t_end": 14.2,
      "description": "the camera moves down to the rug (not part of a test condition)"},
     {"name": "low_texture", "t_start": 14.2, "t_end": 17.0,
@@ -295,7 +335,7 @@ DESK_SEGMENTS = (
     {"name": "motion_blur", "t_start": 18.2, "t_end": 21.5,
      "description": "30 ms exposure: each image averages 7 sub-frame renders"},
     {"name": "fast_motion", "t_start": 21.5, "t_end": 25.0,
-     "description": "fast sweeps, about 0.7 m/s and 60-130 deg/s"},
+     "description": "fast sweeps, about 0.65 m/s and 105 deg/s on average, up to 250 deg/s"},
 )
 
 # keyframes (t [s], camera position [m], look-at point [m]) of the desk motion
@@ -319,11 +359,13 @@ _DESK_KEYS = [
     (19.3, (0.8, -1.30, 1.45), (0.3, 0.3, 0.80)),
     (20.4, (1.1, -1.25, 1.50), (1.2, -0.1, 0.80)),
     (21.5, (0.4, -1.30, 1.45), (0.0, 0.3, 0.80)),        # fast motion
-    (22.1, (0.0, -1.30, 1.45), (-0.7, 0.0, 0.80)),
-    (22.7, (0.5, -1.25, 1.50), (0.9, 0.2, 0.80)),
-    (23.3, (0.0, -1.35, 1.40), (-0.8, -0.1, 0.80)),
-    (23.9, (0.6, -1.25, 1.50), (1.0, 0.3, 0.80)),
-    (24.5, (0.1, -1.30, 1.45), (-0.4, 0.1, 0.80)),
+    (21.9, (0.15, -1.30, 1.45), (-0.9, 0.0, 0.80)),
+    (22.35, (0.45, -1.25, 1.50), (1.1, 0.3, 0.80)),
+    (22.8, (0.15, -1.35, 1.40), (-1.0, -0.1, 0.80)),
+    (23.25, (0.5, -1.25, 1.50), (1.2, 0.3, 0.85)),
+    (23.7, (0.15, -1.30, 1.45), (-0.8, 0.1, 0.80)),
+    (24.15, (0.45, -1.25, 1.50), (0.9, 0.3, 0.80)),
+    (24.6, (0.15, -1.30, 1.45), (-0.3, 0.1, 0.80)),
     (25.1, (0.2, -1.30, 1.45), (0.0, 0.2, 0.80)),
 ]
 
@@ -384,8 +426,7 @@ def build_desk_rgbd(out_dir, frames: int | None = None, seed: int = 0,
     T_w_c = motion.pose(t) @ T_BODY_OPTICAL
     render = RenderOptions() if noise else RenderOptions(noise=False)
     seg = {s["name"]: s for s in DESK_SEGMENTS}
-    exposure = ExposureChange(t_start=seg["exposure"]["t_start"] + 0.5,
-                              t_end=seg["exposure"]["t_end"] - 0.7, gain=1.6, bias=10.0, ramp=0.3)
+    exposure = DESK_EXPOSURE
     blur = MotionBlur(seg["motion_blur"]["t_start"], seg["motion_blur"]["t_end"], 0.03, 7)
     options = RgbdStreamOptions(render=render, exposure_changes=(exposure,), motion_blur=(blur,))
     pose_fn = lambda ts: motion.pose(np.clip(ts, motion.t0, motion.t1)) @ T_BODY_OPTICAL
@@ -394,4 +435,4 @@ def build_desk_rgbd(out_dir, frames: int | None = None, seed: int = 0,
 
 
 #: Bumped whenever the output of build_desk_rgbd changes (the sequence cache regenerates).
-build_desk_rgbd.version = "2"
+build_desk_rgbd.version = "3"
