@@ -79,8 +79,10 @@ def main() -> None:
     orb = cv2.ORB_create(1000)
     matcher = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
     print(f"{len(seq)} frames, {seq.camera.width}x{seq.camera.height}")
-    print(f"{'segment':12s} {'pairs':>5s} | {'ORB mm':>7s} {'deg':>6s} {'inliers':>7s} {'fail':>5s} | "
-          f"{'direct mm':>9s} {'deg':>6s} | {'|r| at truth':>12s} {'|r| no motion':>13s}")
+    print("median RPE per pair; 'bad' = share of pairs with an error above 10 mm or 1 deg "
+          "(ORB: or no estimate at all)")
+    print(f"{'segment':12s} {'pairs':>5s} | {'ORB mm':>7s} {'deg':>6s} {'inliers':>7s} {'bad':>5s} | "
+          f"{'direct mm':>9s} {'deg':>6s} {'bad':>5s} | {'|r| at truth':>12s} {'|r| no motion':>13s}")
     for s in seq.segments:
         if s["name"] == "transition":
             continue
@@ -100,10 +102,12 @@ def main() -> None:
             r_id.append(np.median(np.abs(photometric_residuals(g0, d0, g1, K, np.eye(4)))))
         oe = np.array(orb_e) if orb_e else np.full((1, 2), np.nan)
         de = np.array(dir_e)
+        bad = lambda e: np.sum((e[:, 0] > 10.0) | (e[:, 1] > 1.0))      # noqa: E731
+        orb_bad = (fails + (bad(oe) if orb_e else 0)) / len(pairs)
         print(f"{s['name']:12s} {len(pairs):5d} | {np.median(oe[:, 0]):7.2f} {np.median(oe[:, 1]):6.3f} "
-              f"{np.median(inl) if inl else 0:7.0f} {fails / len(pairs):5.0%} | "
-              f"{np.median(de[:, 0]):9.2f} {np.median(de[:, 1]):6.3f} | {np.median(r_gt):12.2f} "
-              f"{np.median(r_id):13.2f}")
+              f"{np.median(inl) if inl else 0:7.0f} {orb_bad:5.0%} | "
+              f"{np.median(de[:, 0]):9.2f} {np.median(de[:, 1]):6.3f} {bad(de) / len(pairs):5.0%} | "
+              f"{np.median(r_gt):12.2f} {np.median(r_id):13.2f}")
     print("target (issue 3): ORB median RPE <= 10 mm and 0.5 deg per frame on the nominal part")
 
 

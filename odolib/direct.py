@@ -225,6 +225,7 @@ class DirectAlignInfo:
     sigma: list = field(default_factory=list)
     converged: list = field(default_factory=list)
     final_rmse: float = float("nan")     # RMS of the residuals at the finest level [grey levels]
+    brightness: tuple = (1.0, 0.0)       # (gain, offset) with brightness="affine", else (1, 0)
 
 
 _COLS = 512      # cv2.remap needs maps below 32767 rows: sample points are laid out 512 wide
@@ -332,6 +333,23 @@ def _weight_full(r, ok, kind, sigma, nu) -> np.ndarray:
     return w
 
 
+def _affine_residuals(r, ok, I_ref_pts, w):
+    """Fit ``I_cur(warp) ~ a I_ref + b`` by weighted least squares over the valid points
+    (weights w, or uniform) and return the residuals of the fit and (a, b)."""
+    s = r + I_ref_pts                                    # the sampled current intensities
+    m = ok if w is None else ok & (w > 0)
+    ww = np.ones(int(m.sum()), np.float64) if w is None else w[m].astype(np.float64)
+    x, y = I_ref_pts[m].astype(np.float64), s[m].astype(np.float64)
+    sw = ww.sum()
+    mx, my = (ww * x).sum() / sw, (ww * y).sum() / sw
+    vx = (ww * (x - mx) ** 2).sum()
+    a = (ww * (x - mx) * (y - my)).sum() / vx if vx > 1e-9 else 1.0
+    b = my - a * mx
+    out = s - np.float32(a) * I_ref_pts - np.float32(b)
+    out[~ok] = 0.0
+    return out, (a, b)
+
+
 def _robust_cost(r, kind, sigma, nu):
     r2 = np.square(r, dtype=np.float32)
     if kind == "t":
@@ -347,7 +365,7 @@ def direct_align(I_ref, D_ref, I_cur, K, T_init=None, levels: int = 3, *,
                  max_iterations: int = 30, weights: str = "t", nu: float = 5.0,
                  semi_dense: bool = False, min_gradient: float = 8.0, stride: int = 1,
                  finest_level: int = 0, tolerance: float = 5e-5, min_pixels: int = 60,
-                 return_info: bool = False):
+                 brightness: str = "constant", return_info: bool = False):
     """Relative pose ``T_cur_ref`` that minimises the robust photometric error (eq. 1, 2).
 
     I_ref, I_cur: (H,W) intensity images (grey levels; uint8 or float).
@@ -366,6 +384,10 @@ def direct_align(I_ref, D_ref, I_cur, K, T_init=None, levels: int = 3, *,
     tolerance: stop level l when the step's norm ``|xi|`` is below ``tolerance * 2^l`` (a
         twist of 5e-5 is 50 um and 0.003 deg, well below the accuracy of a frame pair).
     min_pixels: a level with fewer usable pixels is skipped.
+    brightness: "constant" (brightness constancy, eq. 1) or "affine": also estimate a global
+        gain and offset, ``r = I_cur(warp(x)) - (a I_ref(x) + b)``, re-fitted by weighted
+        least squares at every iteration (the affine brightness model of Engel et al., DSO,
+        2018, in its simplest form), which makes the alignment robust to exposure changes.
     return_info: also return a ``DirectAlignInfo``.
 
     Returns T (4,4) ``T_cur_ref`` (and the info). A step that increases the robust cost is
@@ -391,6 +413,10 @@ def direct_align(I_ref, D_ref, I_cur, K, T_init=None, levels: int = 3, *,
                          f"got {finest_level!r}")
     if int(stride) != stride or stride < 1:
         raise ValueError(f"stride: expected an integer >= 1, got {stride!r}")
+    if brightness not in ("constant", "affine"):
+        raise ValueError(f"brightness: expected 'constant' or 'affine', got {brightness!r}")
+    affine = brightness == "affine"
+    ab = (1.0, 0.0)
 
     pyr_ref = image_pyramid(Ir, levels)
     pyr_cur = image_pyramid(Ic, levels)
@@ -409,6 +435,8 @@ def direct_align(I_ref, D_ref, I_cur, K, T_init=None, levels: int = 3, *,
             info.sigma.append(sigma), info.converged.append(False)
             continue
         r, ok = _warp_sample(data, Icl, T)
+        if affine:
+            r, ab = _affine_residuals(r, ok, data.I, None)
         n_ok = int(ok.sum())
         if n_ok >= min_pixels:
             sigma = _scale(r[ok], weights, nu)
@@ -416,8 +444,9 @@ def direct_align(I_ref, D_ref, I_cur, K, T_init=None, levels: int = 3, *,
         while it < max_iterations and n_ok >= min_pixels:
             w = _weight_full(r, ok, weights, sigma, nu)
             Jw = data.Jt * w
-            Hm = (Jw @ data.Jt.T).astype(np.float64)    # J^T W J
-            g = (Jw @ r).astype(np.float64)             # J^T W r
+            gain = np.float64(ab[0])                    # d(a I_ref)/dxi = a J (affine model)
+            Hm = (Jw @ data.Jt.T).astype(np.float64) * gain * gain    # J^T W J
+            g = (Jw @ r).astype(np.float64) * gain                    # J^T W r
             try:
                 xi = np.linalg.solve(Hm, g)
             except np.linalg.LinAlgError:
@@ -427,9 +456,13 @@ def direct_align(I_ref, D_ref, I_cur, K, T_init=None, levels: int = 3, *,
             r_new, ok_new = _warp_sample(data, Icl, T_new)
             if ok_new.sum() < min_pixels:
                 break
+            if affine:
+                r_new, ab_new = _affine_residuals(r_new, ok_new, data.I, w)
             if _robust_cost(r_new[ok_new], weights, sigma, nu) > cost:
                 break                                          # undo: keep T
             T, r, ok = T_new, r_new, ok_new
+            if affine:
+                ab = ab_new
             if np.linalg.norm(xi) < tolerance * 2.0 ** lvl:     # coarser pixels, coarser stop
                 converged = True
                 break
@@ -442,4 +475,5 @@ def direct_align(I_ref, D_ref, I_cur, K, T_init=None, levels: int = 3, *,
         info.converged.append(converged)
         if lvl == finest_level and ok.any():
             info.final_rmse = float(np.sqrt(np.mean(r[ok].astype(np.float64) ** 2)))
+    info.brightness = (float(ab[0]), float(ab[1]))
     return (T, info) if return_info else T

@@ -232,3 +232,21 @@ def test_direct_align_bad_input():
     T0 = se3(t=[0.01, 0, 0])
     np.testing.assert_allclose(direct_align(I, D, I, K, T_init=T0), T0)
 
+
+
+def test_affine_brightness_model_absorbs_an_exposure_change(renderer):
+    T_ref = se3(rot_z(0.2), [0.0, 0.3, 0.0]) @ T_BODY_OPTICAL
+    T_cur = se3(rot_z(0.215) @ rot_y(0.008), [0.012, 0.305, 0.006]) @ T_BODY_OPTICAL
+    I0, D0, I1, T_gt = _frames(renderer, T_ref, T_cur)
+    I1b = np.clip(1.12 * I1.astype(np.float32) + 6.0, 0, 255)     # the exposure went up
+    plain = _errors(direct_align(I0, D0, I1, K), T_gt)
+    const = _errors(direct_align(I0, D0, I1b, K), T_gt)
+    T, info = direct_align(I0, D0, I1b, K, brightness="affine", return_info=True)
+    aff = _errors(T, T_gt)
+    assert const[0] > 2 * aff[0]                      # brightness constancy is violated
+    assert aff[0] < 1e-3 and aff[1] < 0.05
+    assert aff[0] < plain[0] + 5e-4
+    gain, offset = info.brightness
+    assert gain == pytest.approx(1.12, abs=0.03) and offset == pytest.approx(6.0, abs=4.0)
+    with pytest.raises(ValueError, match="brightness"):
+        direct_align(I0, D0, I1, K, brightness="gamma")
