@@ -548,7 +548,7 @@ register(Exercise(
 
 # ---------------------------------------------------------------------------- geodetic_to_enu
 
-GARCHING = (48.2649, 11.6712, 482.0)      # TUM Garching campus [deg, deg, m]
+GARCHING = (48.2650, 11.6710, 527.0)      # TUM Garching campus [deg, deg, m above the ellipsoid]
 
 
 def _offset_points(lat0, lon0, alt0, east, north, up):
@@ -567,7 +567,7 @@ def _geo_basic(rng):
     ne = _offset_points(lat0, lon0, alt0, [700.0, 1000.0, -300.0], [700.0, -200.0, 900.0], [5.0, -12.0, 30.0])
     far = _offset_points(lat0, lon0, alt0, [20000.0, 0.0, -15000.0], [0.0, -20000.0, 12000.0], [0.0, 0.0, 0.0])
     return [
-        Case("the origin itself (TUM Garching, 48.2649°N 11.6712°E, 482 m): (0, 0, 0)",
+        Case("the origin itself (TUM Garching, 48.2650°N 11.6710°E, 527 m): (0, 0, 0)",
              (np.array([lat0]), np.array([lon0]), np.array([alt0]), lat0, lon0, alt0)),
         Case("a point 100 m above the origin: (0, 0, 100)",
              (np.array([lat0]), np.array([lon0]), np.array([alt0 + 100.0]), lat0, lon0, alt0)),
