@@ -26,7 +26,7 @@ import pytest
 from . import _browser
 from .conftest import REPO, tool_env
 
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("lab_browser")]
+pytestmark = [pytest.mark.notebook, pytest.mark.slow, pytest.mark.xdist_group("lab_browser")]
 
 TOKEN = "odolib-browser-test"
 EXERCISES = sorted((REPO / "exercises").glob("*/*.ipynb"))
