@@ -20,6 +20,7 @@ COLORS: dict[str, str] = {
     "wheels": "#ff7f0e",    # wheel odometry
     "imu": "#d62728",       # inertial dead reckoning
     "gnss": "#2ca02c",      # GNSS fixes
+    "magnetometer": "#aec7e8",  # compass heading
     "lidar": "#9467bd",     # LiDAR odometry (the course's)
     "kiss-icp": "#8c564b",  # KISS-ICP
     "vo": "#e377c2",        # feature-based visual odometry
