@@ -109,6 +109,16 @@ def test_every_notebook_of_the_course_is_a_page_in_order(book):
                             f"the syllabus does not list {name} of {rel}"
 
 
+_BAD_WARNINGS = re.compile(r"undefined label|unknown document|could not find bibtex key|citation not found|"
+                           r"image file not readable|target not found|unknown directive|unknown interpreted|"
+                           r"executing notebook failed|duplicate label", re.I)
+
+
+def test_the_build_reports_no_broken_reference(book):
+    bad = [ln for ln in book.log.splitlines() if "WARNING" in ln.upper() and _BAD_WARNINGS.search(ln)]
+    assert not bad, "the book build found broken references:\n" + "\n".join(bad[:20])
+
+
 def test_lecture_pages_show_the_outputs_of_this_run(book):
     from jupyter_cache import get_cache
 
