@@ -30,3 +30,11 @@ dependencies:
       - evo>=1.38,<2
       - filterpy>=1.4.5
       - ahrs>=0.3.1
+      - playwright>=1.45,<2            # browser tests, with the system's Chromium
+      - psycopg[binary]>=3.1,<4        # PostgreSQL gradebooks
+      # the book (make book)
+      - sphinx>=7.2,<10
+      - myst-nb>=1.1,<2
+      - sphinx-book-theme>=1.1,<2
+      - sphinxcontrib-bibtex>=2.6,<3
+      - sphinx-mathjax-offline>=0.0.2
