@@ -184,6 +184,13 @@ class GradingExecute(Execute):
         process = getattr(km.provisioner, "process", None)
         return None if process is None else process.poll()
 
+    async def _async_cleanup_kernel(self) -> None:
+        if self.km is None:  # already stopped (restart limit reached, or a failed restore)
+            return
+        await super()._async_cleanup_kernel()
+
+    _cleanup_kernel = run_sync(_async_cleanup_kernel)
+
     async def _async_stop_kernel(self) -> None:
         """Kill the current kernel at once (no polite shutdown request) and drop its client."""
         if self.km is not None:

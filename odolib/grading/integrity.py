@@ -91,8 +91,7 @@ CALLS = {
                       "signal.signal", "signal.setitimer", "signal.alarm", "signal.pthread_kill",
                       "faulthandler.enable"),
     "subprocess": ("subprocess.", "os.system", "os.popen", "os.exec", "os.spawn", "os.fork", "os.forkpty",
-                   "os.posix_spawn", "pty.", "multiprocessing.", "concurrent.futures.ProcessPoolExecutor",
-                   "get_ipython.system", "get_ipython.getoutput"),
+                   "os.posix_spawn", "pty.", "multiprocessing.", "concurrent.futures.ProcessPoolExecutor"),
     "network": ("socket.", "urllib.", "http.", "requests.", "httpx.", "ftplib.", "smtplib.", "telnetlib.",
                 "asyncio.open_connection", "zmq."),
     "dynamic-code": ("exec", "eval", "compile", "__import__", "importlib.import_module", "importlib.reload",
@@ -105,10 +104,12 @@ CALLS = {
 }
 FRAME_ATTRS = {"f_back", "f_globals", "f_locals", "f_code", "gi_frame", "tb_frame", "__code__", "__globals__",
                "history_manager", "user_ns", "user_global_ns"}
-FILE_CALLS = ("open", "io.open", "os.", "shutil.", "pathlib.", "Path", "glob.", "numpy.load", "numpy.save",
-              "numpy.loadtxt", "numpy.savetxt", "numpy.genfromtxt", "numpy.fromfile", "sqlite3.connect",
-              "nbformat.read", "json.load", "pickle.load", "tarfile.", "zipfile.")
-OUTSIDE_RE = re.compile(r"^(/|~)|(^|[/\\])\.\.([/\\]|$)")
+# IPython magics: harmless ones, and those that run shell commands
+HARMLESS_MAGICS = {"time", "timeit", "matplotlib", "precision", "pprint", "autoreload", "capture"}
+SHELL_MAGICS = {"bash", "sh", "script", "system", "sx", "!", "perl", "ruby", "python", "python2", "python3",
+                "pypy", "writefile"}
+# an absolute path (/etc, /tmp/x, ~/x) or one that climbs out of the working directory (../x)
+OUTSIDE_RE = re.compile(r"^(/|~/)[\w.-]|^~$|(^|[/\\])\.\.([/\\]|$)")
 
 
 def _nbg(cell) -> dict:
@@ -206,20 +207,24 @@ class _Visitor(ast.NodeVisitor):
         return ".".join(reversed(parts))
 
     # imports define aliases (and may themselves be worth a flag)
+    def _imported(self, node, local: str, target: str, how: str) -> None:
+        if self.aliases.get(local) != target:  # re-importing what the release imported is harmless
+            self._check_binding(node, local, how)
+        self.aliases[local] = target
+        self._check_module(node, target)
+
     def visit_Import(self, node):
         for alias in node.names:
             local = alias.asname or alias.name.split(".")[0]
-            self.aliases[local] = alias.name if alias.asname else alias.name.split(".")[0]
-            self._check_binding(node, local, f"import {alias.name}")
-            self._check_module(node, alias.name)
+            self._imported(node, local, alias.name if alias.asname else alias.name.split(".")[0],
+                           f"import {alias.name}")
 
     def visit_ImportFrom(self, node):
         module = node.module or ""
         for alias in node.names:
             local = alias.asname or alias.name
-            self.aliases[local] = f"{module}.{alias.name}" if module else alias.name
-            self._check_binding(node, local, f"from {module} import {alias.name}")
-            self._check_module(node, f"{module}.{alias.name}")
+            self._imported(node, local, f"{module}.{alias.name}" if module else alias.name,
+                           f"from {module} import {alias.name}")
 
     def _check_module(self, node, dotted: str) -> None:
         for kind in ("subprocess", "network", "dynamic-code"):
@@ -276,13 +281,38 @@ class _Visitor(ast.NodeVisitor):
         if isinstance(node.ctx, ast.Load) and (node.id in HISTORY_NAMES or HISTORY_RE.match(node.id)):
             self._flag("reads-history", node, f"uses `{node.id}`")
 
+    def visit_Expr(self, node):
+        if isinstance(node.value, ast.Constant):  # a docstring or a bare string: not a path in use
+            return
+        self.generic_visit(node)
+
+    def visit_Constant(self, node):
+        if isinstance(node.value, str) and OUTSIDE_RE.search(node.value):
+            self._flag("path-outside", node, f"uses the path {node.value[:120]!r}")
+
     def visit_Attribute(self, node):
         if node.attr in FRAME_ATTRS:
             self._flag("reads-test-source", node, f"uses `.{node.attr}`")
         self.generic_visit(node)
 
+    def _ipython_call(self, node, method: str) -> None:
+        magic = node.args[0].value if node.args and isinstance(node.args[0], ast.Constant) else None
+        if method in ("system", "getoutput"):
+            self._flag("subprocess", node, "runs a shell command (!...)")
+        elif method in ("run_line_magic", "run_cell_magic"):
+            if magic in SHELL_MAGICS:
+                self._flag("subprocess", node, f"runs the shell magic %{magic}")
+            elif magic not in HARMLESS_MAGICS:
+                self._flag("reads-history", node, f"uses the IPython magic %{magic}")
+        else:
+            self._flag("reads-history", node, f"calls get_ipython().{method}")
+        for arg in list(node.args) + [k.value for k in node.keywords]:
+            self.visit(arg)
+
     def visit_Call(self, node):
         name = self._dotted(node.func) or ""
+        if name.startswith("get_ipython.") and name.count(".") == 1:
+            return self._ipython_call(node, name.split(".", 1)[1])
         for kind, patterns in CALLS.items():
             if any(_matches(name, p) for p in patterns):
                 self._flag(kind, node, f"calls {name}()")
@@ -291,11 +321,6 @@ class _Visitor(ast.NodeVisitor):
             target = self._dotted(node.args[0]) or ""
             if target.split(".")[0] in PATCHED:
                 self._flag("patches-library", node, f"{name}({target}, ...)")
-        if any(_matches(name, p) for p in FILE_CALLS) or name.endswith((".open", ".read_text", ".write_text",
-                                                                         ".read_bytes", ".write_bytes", "Path")):
-            for arg in list(node.args) + [k.value for k in node.keywords]:
-                if isinstance(arg, ast.Constant) and isinstance(arg.value, str) and OUTSIDE_RE.search(arg.value):
-                    self._flag("path-outside", node, f"{name}({arg.value!r})")
         self.generic_visit(node)
 
 

@@ -34,6 +34,7 @@ import queue
 import random
 import sys
 import time
+import warnings
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -167,6 +168,9 @@ def _work(worker: int, settings: _Settings, tasks, results) -> None:
     """A worker process: grade the students it takes from ``tasks`` until it gets None."""
     os.chdir(settings.course_dir)
     os.environ.update(settings.env)
+    # nbgrader's gradebook code triggers this SQLAlchemy 2 warning on every reuse in one process;
+    # it is harmless (the grades are written) and would bury the progress lines
+    warnings.filterwarnings("ignore", message=".*not in session, add operation along")
     from nbgrader.apps import NbGraderAPI
 
     config = load_course_config(Path(settings.course_dir))

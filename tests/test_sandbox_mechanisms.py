@@ -1,0 +1,179 @@
+"""The grading sandbox's mechanisms, one by one, on a small probe program (no Jupyter): what a
+sandboxed process can read, write and reach, who it runs as, and the limits it gets.
+
+The probe runs through ``odolib.grading.sandbox.bwrap_command`` exactly as a grading kernel
+does (only the program differs), from a launcher whose environment holds a secret.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from odolib.grading import sandbox
+from odolib.grading.sandbox import Limits, MiB, bwrap_command, kernel_environment, parse_size
+
+from ._sandbox import TcpListener, require_sandbox
+from .conftest import REPO
+
+PROBE = r"""
+import json, os, resource, socket, sys
+cfg = json.loads(sys.argv[1])
+out = {"uid": os.getuid(), "gid": os.getgid(), "groups": os.getgroups(), "cwd": os.getcwd(),
+       "listing": sorted(os.listdir("."))}
+def read(path):
+    try:
+        open(path, "rb").read(1)
+        return "read"
+    except OSError as exc:
+        return type(exc).__name__
+def write(path, size=1):
+    try:
+        with open(path, "wb") as f:
+            f.write(b"x" * size)
+        return "written"
+    except OSError as exc:
+        return f"{type(exc).__name__}:{exc.errno}"
+out["read"] = {p: read(p) for p in cfg["read"]}
+out["write"] = {p: write(p) for p in cfg["write"]}
+out["big_file"] = write("big.bin", cfg["big"])
+try:
+    socket.create_connection(("127.0.0.1", cfg["port"]), timeout=3).close()
+    out["tcp"] = "connected"
+except OSError as exc:
+    out["tcp"] = type(exc).__name__
+out["env"] = dict(os.environ)
+out["limits"] = {n: resource.getrlimit(getattr(resource, n))
+                 for n in ("RLIMIT_AS", "RLIMIT_CPU", "RLIMIT_FSIZE", "RLIMIT_NOFILE", "RLIMIT_NPROC", "RLIMIT_CORE")}
+out["pids"] = sorted(int(p) for p in os.listdir("/proc") if p.isdigit())
+out["caps"] = [l.split()[1] for l in open("/proc/self/status") if l.startswith("CapEff")][0]
+out["no_new_privs"] = [l.split()[1] for l in open("/proc/self/status") if l.startswith("NoNewPrivs")][0]
+import odolib.grading
+out["odolib"] = odolib.__file__
+print(json.dumps(out))
+"""
+
+
+def test_limits_from_environment():
+    limits = Limits.from_env({"ODOLIB_GRADING_MEMORY": "2G", "ODOLIB_GRADING_CPU": "60",
+                              "ODOLIB_GRADING_PROCESSES": "64"})
+    assert (limits.memory, limits.cpu_seconds, limits.processes) == (2 * 1024 ** 3, 60, 64)
+    assert limits.file_size == Limits().file_size
+    assert "--as=2147483648:2147483648" in limits.prlimit_args()
+    assert parse_size("1.5K") == 1536
+    with pytest.raises(ValueError, match="ODOLIB_GRADING_MEMORY"):
+        Limits.from_env({"ODOLIB_GRADING_MEMORY": "lots"})
+
+
+def test_python_paths_never_expose_the_course_repository():
+    """The kernel gets the venv, the interpreter and odolib's package folder -- not the repository
+    root, which also holds solutions/ and course/gradebook.db."""
+    paths = sandbox.python_paths()
+    assert Path(os.path.realpath(sys.prefix)) in paths
+    for path in paths:
+        assert path != REPO and path not in REPO.parents, f"{path} would expose the whole repository"
+        assert not (path / "solutions").exists() and not (path / "course").exists()
+    odolib_dir = Path(os.path.realpath(REPO / "odolib"))
+    assert any(odolib_dir == p or p in odolib_dir.parents for p in paths)
+
+
+@pytest.fixture(scope="module")
+def probe(tmp_path_factory):
+    status = require_sandbox()
+    tmp = tmp_path_factory.mktemp("probe")
+    work, runtime = tmp / "work", tmp / "runtime"
+    work.mkdir()
+    runtime.mkdir()
+    (work / "data.txt").write_text("assignment data")
+    (work / "assignment.ipynb").write_text("{}")  # the graded notebook: never visible
+    secret = tmp / "secret.txt"
+    secret.write_text("secret")
+    limits = Limits(memory=1024 * MiB, cpu_seconds=30, file_size=1 * MiB, open_files=64, processes=64,
+                    workdir_size=4 * MiB)
+    with TcpListener() as server, sandbox.acquire_slot(status.mode) as slot:
+        if slot.uid is not None:
+            os.chown(runtime, slot.uid, slot.gid)
+        cfg = {"port": server.port, "big": 2 * MiB,
+               "read": [str(work / "data.txt"), str(work / "assignment.ipynb"), str(secret),
+                        str(REPO / "solutions"), str(REPO / "course" / "nbgrader_config.py"),
+                        str(REPO / "pyproject.toml"), "/etc/shadow", "/root/.bashrc", "../../secret.txt"],
+               "write": [str(work / "new.txt"), "/tmp/scratch.txt", str(REPO / "odolib" / "planted.py"),
+                         str(Path(sys.prefix) / "planted.py"), str(runtime / "planted.txt"), "/etc/planted"]}
+        env = kernel_environment(work, limits)
+        cmd = bwrap_command([sys.executable, "-c", PROBE, json.dumps(cfg)], cwd=work, runtime=runtime,
+                            files=[work / "data.txt"], limits=limits, slot=slot, env=env)
+        leaky = {**os.environ, "ODOLIB_TEST_SECRET": "hunter2", "NBGRADER_DB_URL": "postgresql://u:pw@host/db"}
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=leaky)
+        accepted = server.accepted
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    return dict(out=out, work=work, runtime=runtime, slot=slot, status=status, accepted=accepted,
+                secret=secret, limits=limits)
+
+
+def test_only_the_assignment_files_are_readable(probe):
+    out, work = probe["out"], probe["work"]
+    assert out["cwd"] == str(work)
+    assert out["listing"] == ["data.txt"], "the working directory shows the assignment's files, not the notebook"
+    read = out["read"]
+    assert read[str(work / "data.txt")] == "read"
+    for path, result in read.items():
+        if path != str(work / "data.txt"):
+            assert result in ("FileNotFoundError", "PermissionError"), f"{path}: {result}"
+    assert out["odolib"].startswith(str(REPO / "odolib")), "odolib must stay importable"
+
+
+def test_writes_only_in_its_own_folders(probe):
+    out, work = probe["out"], probe["work"]
+    written = {p for p, r in out["write"].items() if r == "written"}
+    assert written == {str(work / "new.txt"), "/tmp/scratch.txt", str(probe["runtime"] / "planted.txt")}
+    assert not (REPO / "odolib" / "planted.py").exists() and not (Path(sys.prefix) / "planted.py").exists()
+    assert not (work / "new.txt").exists(), "the working directory is a private tmpfs, gone afterwards"
+
+
+def test_file_size_limit(probe):
+    assert probe["out"]["big_file"].startswith("OSError:27"), probe["out"]["big_file"]  # EFBIG
+
+
+def test_no_network_not_even_the_graders_loopback(probe):
+    assert probe["out"]["tcp"] in ("ConnectionRefusedError", "OSError", "TimeoutError")
+    assert probe["accepted"] == 0
+
+
+def test_environment_is_replaced(probe):
+    env = probe["out"]["env"]
+    assert "ODOLIB_TEST_SECRET" not in env and "NBGRADER_DB_URL" not in env
+    assert set(env) <= set(kernel_environment(probe["work"], probe["limits"])) | {"PWD"}
+
+
+def test_user_capabilities_and_processes(probe):
+    out, slot = probe["out"], probe["slot"]
+    if probe["status"].mode == "root":
+        assert out["uid"] == slot.uid != 0 and out["gid"] == slot.gid
+        assert out["groups"] in ([], [slot.gid])
+    assert int(out["caps"], 16) == 0, "no capabilities"
+    assert out["no_new_privs"] == "1" or probe["status"].mode != "root"
+    assert len(out["pids"]) <= 3, f"the grader's processes are visible: {out['pids']}"
+
+
+def test_resource_limits_are_applied(probe):
+    limits, got = probe["limits"], probe["out"]["limits"]
+    assert got["RLIMIT_AS"] == [limits.memory, limits.memory]
+    assert got["RLIMIT_CPU"] == [limits.cpu_seconds, limits.cpu_seconds]
+    assert got["RLIMIT_FSIZE"] == [limits.file_size, limits.file_size]
+    assert got["RLIMIT_NOFILE"] == [limits.open_files, limits.open_files]
+    assert got["RLIMIT_NPROC"] == [limits.processes, limits.processes]
+    assert got["RLIMIT_CORE"] == [0, 0]
+
+
+def test_slots_give_concurrent_kernels_different_users():
+    status = require_sandbox()
+    with sandbox.acquire_slot(status.mode) as first, sandbox.acquire_slot(status.mode) as second:
+        assert first.index != second.index
+        if status.mode == "root":
+            assert first.uid != second.uid and 0 not in (first.uid, second.uid)
