@@ -11,8 +11,11 @@ name                   content
                        and a 4 m hill (about 95 s, two stops): LiDAR 10 Hz (KITTI odometry
                        layout), IMU 200 Hz, wheel encoders 50 Hz (a wet stretch), GNSS 5 Hz
                        (an outage, outliers), ground truth 200 Hz
-``campus-drive-flat``  the same drive with perfectly flat ground (no relief, hill or curbs): the
-                       ring pattern of the scans biases point-to-point ICP towards zero motion
+``campus-drive-flat``  the same drive on perfectly flat ground (no relief, hill or curbs) through
+                       an open campus (the buildings and trees, no parked cars or street
+                       furniture): the ring pattern of the scans biases point-to-point ICP
+                       towards zero motion and KISS-ICP undershoots by tens of per cent (in
+                       the fully furnished street the many corners keep it within ~1 %)
 ``lab-robot``          a differential-drive robot for 120 s in a 10 m x 10 m lab: wheel encoders
                        100 Hz, IMU 200 Hz, magnetometer 50 Hz, RGB-D camera 10 Hz (TUM RGB-D
                        layout in ``rgbd/``), ground truth 200 Hz; no GNSS indoors
@@ -67,7 +70,7 @@ __all__ = [
 ]
 
 #: Bump when the output of the simulator's builders changes (regenerates every cached sequence).
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 
 
 @dataclass(frozen=True)
@@ -87,8 +90,9 @@ SEQUENCES = MappingProxyType({s.name: s for s in (
                  "car, 536 m city loop with relief, curbs and a hill: LiDAR 10 Hz (KITTI), IMU, "
                  "wheels, GNSS (EuRoC-style CSV), ground truth"),
     SequenceSpec("campus-drive-flat", "odolib.sim.sequences:build_campus_drive",
-                 "the campus drive on perfectly flat ground (ICP ring-pattern undershoot)",
-                 kwargs=(("flat_ground", True),)),
+                 "the campus drive on perfectly flat ground through an open campus (ICP "
+                 "ring-pattern undershoot)",
+                 kwargs=(("flat_ground", True), ("parked_cars", False), ("street_furniture", False))),
     SequenceSpec("lab-robot", "odolib.sim.sequences:build_lab_robot",
                  "differential-drive robot, 120 s in a 10 m x 10 m lab: wheels, IMU, "
                  "magnetometer, RGB-D 10 Hz (TUM), ground truth; no GNSS"),
@@ -262,14 +266,15 @@ def _rng(seed: int, stream: int, *more: int) -> np.random.Generator:
 def _lidar_worker(args, world=None, motion=None) -> int:
     """Generate and write the scans ``indices`` of a campus drive (in a worker process, which
     rebuilds the deterministic world and motion, or in-process with the given ones)."""
-    out_dir, seed, flat_ground, times, indices = args
+    out_dir, seed, flat_ground, parked_cars, furniture, times, indices = args
     from ..datasets.kitti import write_velodyne_bin
     from .lidar import Lidar
     from .motion import car_loop_motion
     from .world import urban_world
 
     if world is None:
-        world = urban_world(seed, flat_ground=flat_ground)
+        world = urban_world(seed, flat_ground=flat_ground, parked_cars=parked_cars,
+                            street_furniture=furniture)
         motion = car_loop_motion(world)
     lidar = Lidar(T_b_l=CAR_LIDAR_MOUNT)
     for k in indices:
@@ -360,12 +365,13 @@ def _config_dict(cfg) -> dict:
 
 
 def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_ground: bool = False,
+                       parked_cars: bool = True, street_furniture: bool = True,
                        workers: int | None = None) -> Path:
-    """Generate ``campus-drive`` (``flat_ground=True``: ``campus-drive-flat``) into out_dir.
+    """Generate ``campus-drive`` (flat ground, no parked cars: ``campus-drive-flat``) into out_dir.
 
     frames: keep the first N LiDAR scans (and every other sensor up to the last scan's time);
-    seed: world layout and noise; workers: processes for the LiDAR (default 2, or
-    ``$ODOLIB_SIM_WORKERS``).
+    seed: world layout and noise; flat_ground, parked_cars, street_furniture: see ``urban_world``;
+    workers: processes for the LiDAR (default 2, or ``$ODOLIB_SIM_WORKERS``).
     """
     from ..datasets.kitti import write_kitti_sequence_metadata
     from ..geometry import invert_pose
@@ -380,7 +386,8 @@ def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_g
     world_seed = seed
     from .world import urban_world
 
-    world = urban_world(world_seed, flat_ground=flat_ground)
+    world = urban_world(world_seed, flat_ground=flat_ground, parked_cars=parked_cars,
+                        street_furniture=street_furniture)
     motion = car_loop_motion(world)
     rate = LidarConfig().rate_hz
     times = np.arange(0.0, motion.t1 + 1e-9, 1.0 / rate)
@@ -391,10 +398,11 @@ def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_g
     (out / "velodyne").mkdir(parents=True, exist_ok=True)
     n_workers = workers or _default_workers()
     if n_workers == 1 or len(times) < 8:
-        _lidar_worker((str(out), seed, flat_ground, times, list(range(len(times)))), world, motion)
+        _lidar_worker((str(out), seed, flat_ground, parked_cars, street_furniture, times,
+                       list(range(len(times)))), world, motion)
     else:
         chunks = [list(range(i, len(times), n_workers)) for i in range(n_workers)]
-        jobs = [(str(out), seed, flat_ground, times, c) for c in chunks]
+        jobs = [(str(out), seed, flat_ground, parked_cars, street_furniture, times, c) for c in chunks]
         import multiprocessing as mp
 
         with ProcessPoolExecutor(len(jobs), mp_context=mp.get_context("fork")) as pool:
@@ -418,6 +426,8 @@ def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_g
         "sequence": "campus-drive-flat" if flat_ground else "campus-drive",
         "description": SEQUENCES["campus-drive-flat" if flat_ground else "campus-drive"].description,
         "seed": seed, "frames": frames, "duration_s": t_end,
+        "world": {"name": world.name, "flat_ground": flat_ground, "parked_cars": parked_cars,
+                  "street_furniture": street_furniture},
         "frames_doc": {
             "world": "East-North-Up at gnss_origin [m]",
             "body": "x forward, y left, z up; origin at the rear-axle centre (wheel-axle height)",

@@ -542,12 +542,17 @@ def _loop_frame(road: RoadLoop, u: float, offset: float) -> tuple[np.ndarray, np
     return road.center + p + offset * n, n
 
 
-def urban_world(seed: int = 0, flat_ground: bool = False) -> World:
+def urban_world(seed: int = 0, flat_ground: bool = False, parked_cars: bool = True,
+                street_furniture: bool = True) -> World:
     """A city block for the car: a road loop of about 530 m around a block, buildings of varied
     size and orientation on both sides, street lamps and sign poles, trees, hedges, benches and
     parked cars, on a terrain with a hill (4 m rise towards the east), relief (6 cm std) and
-    curbs (0.12 m); ``flat_ground=True`` puts the same objects on the plane z = 0 (no relief,
-    hill or curbs). Deterministic in ``seed``.
+    curbs (0.12 m). Deterministic in ``seed``.
+
+    flat_ground: put the same objects on the plane z = 0 (no relief, hill or curbs).
+    parked_cars: False removes the parked cars (everything else stays where it is).
+    street_furniture: False removes lamps, sign posts, bollards, benches, bins and hedges
+        (buildings and trees stay): an open campus.
     """
     rng = np.random.default_rng(np.random.SeedSequence([seed, 1001]))
     road = RoadLoop()
@@ -610,6 +615,7 @@ def urban_world(seed: int = 0, flat_ground: bool = False) -> World:
             u += frontage + rng.uniform(3.0, 12.0)
 
     # Parked cars in the parking strips (|d| between lanes and curb), only along straights.
+    first_car = len(boxes)
     a, b = road.half_size - road.corner_radius
     quarter = np.pi / 2 * road.corner_radius
     straight_ranges = [(-a + 3, a - 3, 0), (a + quarter + 3, a + quarter + 2 * b - 3, 1)]
@@ -631,6 +637,9 @@ def urban_world(seed: int = 0, flat_ground: bool = False) -> World:
                         u += length + rng.uniform(0.8, 2.5)
                     else:
                         u += rng.uniform(5.0, 15.0)
+
+    if not parked_cars:
+        del boxes[first_car:]
 
     # Street lamps, sign posts and bollards on the sidewalks; trees on the grass strip.
     for side in (+1.0, -1.0):
@@ -678,11 +687,15 @@ def urban_world(seed: int = 0, flat_ground: bool = False) -> World:
         if not any(_rect_overlap(fp, other) for other in footprints):
             _tree(cylinders, p, float(ground(p)), rng)
 
+    if not street_furniture:
+        boxes = [b for b in boxes if b.material not in ("metal", "wood", "foliage")]
+        cylinders = [c for c in cylinders if c.material in ("bark", "foliage")]
     zlo, zhi = terrain.height_range()
     top = max([b.z_max for b in boxes] + [c.z_max for c in cylinders] + [zhi])
     bounds = np.array([[ext[0], ext[2], zlo - 1.0], [ext[1], ext[3], top]])
-    return World("urban-flat" if flat_ground else "urban", tuple(boxes), tuple(cylinders),
-                 terrain, bounds, road)
+    name = "urban" + ("-flat" if flat_ground else "") + ("" if parked_cars else "-no-cars") + \
+        ("" if street_furniture else "-open")
+    return World(name, tuple(boxes), tuple(cylinders), terrain, bounds, road)
 
 
 def _tree(cylinders: list, p: np.ndarray, z: float, rng: np.random.Generator) -> None:
