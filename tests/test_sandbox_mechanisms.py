@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -177,3 +179,33 @@ def test_slots_give_concurrent_kernels_different_users():
         assert first.index != second.index
         if status.mode == "root":
             assert first.uid != second.uid and 0 not in (first.uid, second.uid)
+
+
+def test_a_released_slot_has_no_process_left():
+    """Whatever a kernel left running under its user (a fork bomb's children) is killed when its
+    slot is released, before the next kernel of that slot starts."""
+    status = require_sandbox()
+    if status.mode != "root":
+        pytest.skip("separate kernel users exist only when the grader runs as root")
+    with sandbox.acquire_slot(status.mode) as slot:
+        sleeper = subprocess.Popen(["setpriv", f"--reuid={slot.uid}", f"--regid={slot.gid}", "--clear-groups",
+                                    "sleep", "300"])
+        deadline = time.monotonic() + 10
+        while slot.uid not in _uids_running() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert slot.uid in _uids_running()
+    sleeper.wait(timeout=10)
+    assert sleeper.returncode == -signal.SIGKILL
+    assert slot.uid not in _uids_running()
+
+
+def _uids_running() -> set[int]:
+    uids = set()
+    for entry in Path("/proc").iterdir():
+        try:
+            for line in (entry / "status").read_text().splitlines():
+                if line.startswith("Uid:"):
+                    uids.add(int(line.split()[1]))
+        except (OSError, ValueError):
+            continue
+    return uids

@@ -48,10 +48,12 @@ import json
 import os
 import pwd
 import shutil
+import signal
 import subprocess
 import sys
 import sysconfig
 import tempfile
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -203,9 +205,47 @@ class Slot:
     handle: object = field(default=None, repr=False)
 
     def release(self) -> None:
-        if self.handle is not None:
-            self.handle.close()  # closing the file releases the lock
-            self.handle = None
+        """Free the slot: first every process left of its user is killed and waited for, so
+        the next kernel of this slot starts with no process counted against its limit."""
+        if self.handle is None:
+            return
+        if self.uid is not None:
+            kill_user_processes(self.uid)
+        self.handle.close()  # closing the file releases the lock
+        self.handle = None
+
+
+def _processes_of(uid: int) -> list[int]:
+    pids = []
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry.name}/status") as f:
+                fields = dict(line.split(":", 1) for line in f if ":" in line)
+            if int(fields["Uid"].split()[0]) == uid and not fields["State"].strip().startswith("Z"):
+                pids.append(int(entry.name))  # (a zombie is gone already; its parent reaps it)
+        except (OSError, ValueError, KeyError):
+            continue
+    return pids
+
+
+def kill_user_processes(uid: int, timeout: float = 10.0) -> int:
+    """SIGKILL every process whose real user is ``uid`` (a grading user owns nothing else) and
+    wait until they are gone; returns how many there were."""
+    if uid == 0:
+        raise ValueError("uid: refusing to kill the processes of root")
+    deadline = time.monotonic() + timeout
+    found = 0
+    while True:
+        pids = _processes_of(uid)
+        if not pids or time.monotonic() > deadline:
+            return found
+        found = max(found, len(pids))
+        for pid in pids:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+        time.sleep(0.05)
 
 
 def _lock_dir() -> Path:
