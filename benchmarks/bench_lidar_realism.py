@@ -12,7 +12,10 @@ KITTI-style drift next to the ground truth:
   ``kitti_drift``, the devkit's definition) must be at most 1.0 % (real KITTI: ~0.5 %);
   checked against ``kiss_icp.metrics.sequence_error`` on the same poses;
 * campus-drive-flat: the ring pattern of the scans on perfectly flat ground pulls
-  point-to-point ICP towards zero motion, so KISS-ICP undershoots the path length.
+  point-to-point ICP towards zero motion, so KISS-ICP undershoots the path length; the
+  effect is strongest while the car drives off (the first 10 s, printed separately): at
+  cruise speed KISS-ICP's local map holds ground points from many positions, which hides the
+  rings again.
 """
 
 from __future__ import annotations
@@ -57,7 +60,12 @@ def report(name: str, seq, est: np.ndarray, lengths) -> dict:
     print(f"  kiss_icp.metrics.sequence_error (its 100..800 m):  {kiss_t:.3f} %  {kiss_r:.5f} deg/m")
     print(f"  estimated path {path_est:.1f} m = {100 * path_est / path_gt:.1f} % of the truth "
           f"(undershoot {100 * (1 - path_est / path_gt):+.1f} %), end-point error {end:.2f} m")
-    return {"drift": drift.trans_pct, "ratio": path_est / path_gt}
+    k = min(len(gt), 101)  # driving off: the first 10 s
+    off_gt = np.linalg.norm(np.diff(gt[:k, :3, 3], axis=0), axis=1).sum()
+    off_est = np.linalg.norm(np.diff(est[:k, :3, 3], axis=0), axis=1).sum()
+    print(f"  driving off (first {k - 1} scans, {off_gt:.1f} m): estimated {100 * off_est / off_gt:.1f} % "
+          f"of the truth (undershoot {100 * (1 - off_est / off_gt):+.1f} %)")
+    return {"drift": drift.trans_pct, "ratio": path_est / path_gt, "off": off_est / off_gt}
 
 
 def main(argv=None) -> int:
@@ -80,8 +88,10 @@ def main(argv=None) -> int:
         results[name] = report(name, seq, est, lengths)
     ok = results["campus-drive"]["drift"] <= 1.0
     print(f"goal campus-drive drift <= 1.0 %: {'met' if ok else 'NOT met'}; flat-ground undershoot "
-          f"{100 * (1 - results['campus-drive-flat']['ratio']):.1f} % vs "
-          f"{100 * (1 - results['campus-drive']['ratio']):.1f} % with relief")
+          f"{100 * (1 - results['campus-drive-flat']['ratio']):.1f} % (driving off "
+          f"{100 * (1 - results['campus-drive-flat']['off']):.1f} %) vs "
+          f"{100 * (1 - results['campus-drive']['ratio']):.1f} % (driving off "
+          f"{100 * (1 - results['campus-drive']['off']):.1f} %) with relief")
     return 0 if ok else 1
 
 

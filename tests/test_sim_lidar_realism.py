@@ -1,6 +1,8 @@
 """KISS-ICP on simulated LiDAR behaves as on real data (short sub-sequences; the full-length
-figures are in benchmarks/bench_lidar_realism.py): with terrain relief it tracks the motion,
-on perfectly flat ground (without the parked cars) the ring pattern makes it undershoot."""
+figures are in benchmarks/bench_lidar_realism.py): with terrain relief it tracks the motion;
+on perfectly flat ground through the open campus the ring pattern of the scans pulls it
+towards zero motion while the car drives off (at cruise speed KISS-ICP's local map, filled
+from many positions, hides the rings again)."""
 
 import numpy as np
 import pytest
@@ -45,6 +47,8 @@ def test_kiss_icp_tracks_the_campus_drive_with_relief():
 
 
 @pytest.mark.slow
-def test_kiss_icp_undershoots_on_flat_ground():
-    ratio, _, _ = _path_ratio(urban_world(0, flat_ground=True, parked_cars=False, street_furniture=False))
+def test_kiss_icp_undershoots_on_flat_ground_when_driving_off():
+    ratio, _, length = _path_ratio(urban_world(0, flat_ground=True, parked_cars=False, street_furniture=False),
+                                   t0=0.0, n=100)
+    assert length > 25
     assert ratio < 0.85  # tens of per cent short

@@ -329,11 +329,6 @@ def _terrain_materials(world: World, p: np.ndarray, mat_index: dict) -> np.ndarr
     return out
 
 
-def _map_materials(mats: np.ndarray, mat_index: dict) -> np.ndarray:
-    uniq, inv = np.unique(mats.astype(str), return_inverse=True)
-    return np.array([mat_index[u] for u in uniq], dtype=np.int16)[inv]
-
-
 def _terrain_hits(world: World, o: np.ndarray, d: np.ndarray, s_max: np.ndarray, iterations: int,
                   tol: float):
     """First roots of ``f(s) = o_z + s d_z - h(o_xy + s d_xy)`` in (0, s_max].

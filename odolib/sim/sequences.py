@@ -56,7 +56,7 @@ import os
 import shutil
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import MappingProxyType
 from typing import Callable
@@ -470,7 +470,7 @@ def build_lab_robot(out_dir, frames: int | None = None, seed: int = 0, camera_ra
     times = np.arange(0.0, motion.t1 + 1e-9, 1.0 / camera_rate)
     if frames is not None:
         times = times[:frames]
-    t_end = float(times[-1]) if len(times) > 1 else 1.0
+    t_end = float(times[-1])
     imu_cfg = ImuConfig()
     mag_cfg = MagnetometerConfig()
     wheel_cfg = WheelEncoderConfig(rate_hz=100.0, ticks_per_revolution=4096, radius_error_left=0.001,
