@@ -21,11 +21,12 @@ ALLOW_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root,)
 
 STAMP := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 
-.PHONY: setup lab test test-fast release autograde feedback clean help book book-serve integrity sandbox
+.PHONY: setup data lab test test-fast release autograde feedback clean help book book-serve integrity sandbox
 
 help:
 	@echo "make lab        open JupyterLab on the course (sets up .venv on first use)"
 	@echo "make test       run every test: library, data, notebooks, nbgrader pipeline"
+	@echo "make data       generate the simulator's named sequences into ODOLIB_DATA (make test does it first)"
 	@echo "make test-fast  the tests that execute no notebook (a quick check while editing)"
 	@echo "make book       build the self-study book into _build/html (reuses the lecture runs of make test)"
 	@echo "make book-serve serve the built book on http://127.0.0.1:8000 (BOOK_PORT=...)"
@@ -49,7 +50,15 @@ setup: $(STAMP)
 lab: setup
 	$(BIN)/jupyter lab --ServerApp.root_dir=$(CURDIR) $(ALLOW_ROOT) $(LAB_ARGS)
 
-test: setup
+# Every named sequence of the simulator, generated once into $(ODOLIB_DATA) (later runs read the
+# cache); make test does this first so that no lecture's time budget pays for data generation.
+data: setup
+	$(BIN)/python -c "from odolib.sim.sequences import list_sequences; print(*list_sequences())" \
+	  | tr ' ' '\n' | while read -r name; do \
+	      start=$$(date +%s); $(BIN)/odolib data path $$name >/dev/null || exit 1; \
+	      echo "data: $$name ready ($$(( $$(date +%s) - start )) s)"; done
+
+test: setup data
 	$(BIN)/python -m pytest -n $(JOBS) --dist loadgroup --durations=15 $(PYTEST_ARGS)
 
 test-fast: setup
