@@ -9,8 +9,9 @@ reference point,
 Three ways to find it, with their cost for N queries against M reference points:
 
 * ``"brute"``  -- every pair, O(N M) time; exact. Computed in blocks so that memory stays
-  O(block M), with ``|a - b|^2 = |a|^2 - 2 a.b + |b|^2`` and the winner's distance recomputed
-  directly (the expanded form loses digits when |a| >> |a - b|).
+  O(block M), with ``|a - b|^2 = |a|^2 - 2 a.b + |b|^2`` on clouds centred at dst's mean and the
+  winner's distance recomputed directly (the expanded form loses digits when |a| >> |a - b|:
+  1000 km from the origin, |b|^2 ~ 1e12 m^2 leaves 1e-4 m^2 of precision).
 * ``"kdtree"`` -- a k-d tree (Bentley 1975; Friedman, Bentley & Finkel 1977) over ``dst``:
   O(M log M) to build, about O(log M) per query; exact. scipy's ``cKDTree``.
 * ``"voxel"``  -- a voxel hash map (:class:`odolib.voxel_map.VoxelHashMap`, as KISS-ICP): only the
@@ -51,10 +52,12 @@ def _brute_force(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarr
     n = len(src)
     idx = np.empty(n, dtype=np.intp)
     block = max(1, _BLOCK_ELEMENTS // max(len(dst), 1))
-    dst_sq = np.einsum("ij,ij->i", dst, dst)
+    origin = dst.mean(axis=0)                            # far from the origin |b|^2 would swamp
+    a_all, b = src - origin, dst - origin                # the differences: centre both clouds first
+    dst_sq = np.einsum("ij,ij->i", b, b)
     for start in range(0, n, block):
-        a = src[start:start + block]
-        d2 = dst_sq[None, :] - 2.0 * a @ dst.T          # |a|^2 is the same for a row: left out
+        a = a_all[start:start + block]
+        d2 = dst_sq[None, :] - 2.0 * a @ b.T            # |a|^2 is the same for a row: left out
         idx[start:start + block] = np.argmin(d2, axis=1)
     dist = np.linalg.norm(src - dst[idx], axis=1)       # recomputed directly: full precision
     return idx, dist

@@ -1,0 +1,1097 @@
+"""Exercises of module m03_icp: correspondence search, voxel sub-sampling, point-to-point and
+point-to-plane ICP, normals, robust kernels and a LiDAR odometry graded against KISS-ICP.
+
+The conventions the exercises state (and the references implement):
+
+* ``nearest_neighbors(src, dst)``: for each src point the index of the closest dst point and the
+  Euclidean (not squared) distance (:func:`odolib.correspondences.nearest_neighbors`).
+* ``voxel_downsample(points, v)``: the centroid of the points of each occupied voxel
+  ``floor(p / v)``, rows in any order (:func:`odolib.sampling.voxel_downsample`).
+* ``icp_point_to_point``: ``T = T_dst_src`` (``dst ~ R src + t``); per iteration nearest
+  neighbours of ``T src``, pairs farther than ``max_distance`` rejected, the SVD step composed on
+  the left ``T <- dT T``; stop when the RMS of the kept pairs changes by less than ``tolerance``;
+  ``info["iterations"]``, ``info["rms"]`` at the returned T (:func:`odolib.icp.icp_point_to_point`).
+* ``estimate_normals(points, k)``: smallest eigenvector of the covariance of the k nearest
+  points, the point itself included; unit length, either sign (:func:`odolib.normals.estimate_normals`).
+* ``icp_point_to_plane``: as point-to-point, with Low's linearised step on the dst normals;
+  ``info["rms"]`` is the RMS point-to-plane distance (:func:`odolib.icp.icp_point_to_plane`).
+* ``kernel_weight(r, kernel, k)``: ``w = rho'(r) / r`` with ``u = r / k`` (table in
+  :mod:`odolib.kernels`).
+* ``lidar_odometry(scans)``: poses ``T_0_k`` (N,4,4) of every scan in the first scan's frame,
+  graded by its drift on simulator sub-sequences against KISS-ICP's on the same scans.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .. import geometry as g
+from ..correspondences import nearest_neighbors
+from ..icp import icp_point_to_plane, icp_point_to_point
+from ..kernels import KERNELS, kernel_loss, kernel_weight
+from ..normals import estimate_normals
+from ..sampling import voxel_downsample
+from ..shapes import box_surface, outline_2d, random_pose, room_scene
+from .compare import compare_arrays, describe
+from .core import Case, Exercise, Mistake, register
+
+KISS_SHORTCUTS = [
+    "kiss_icp.kiss_icp.KissICP",
+    "kiss_icp.registration.Registration",
+    "kiss_icp.mapping.VoxelHashMap",
+    "kiss_icp.voxelization.voxel_down_sample",
+    "kiss_icp.pybind.kiss_icp_pybind._Registration",
+    "kiss_icp.pybind.kiss_icp_pybind._VoxelHashMap",
+    "kiss_icp.pybind.kiss_icp_pybind._voxel_down_sample",
+    "kiss_icp.pybind.kiss_icp_pybind._AdaptiveThreshold",
+]
+ICP_SHORTCUTS = [
+    "odolib.icp.icp_point_to_point",
+    "odolib.icp.icp_point_to_plane",
+    "odolib.icp.gicp",
+    "odolib.icp.icp_robust",
+    "odolib.icp.point_to_point_step",
+    "odolib.icp.point_to_plane_step",
+    "odolib.icp.gauss_newton_point_to_point_step",
+    "odolib.lidar_odometry.LidarOdometry",
+    "odolib.lidar_odometry.lidar_odometry",
+    "open3d.pipelines.registration.registration_icp",
+    *KISS_SHORTCUTS,
+]
+SEARCH_SHORTCUTS = [
+    "odolib.correspondences.nearest_neighbors",
+    "odolib.voxel_map.VoxelHashMap",
+    "scipy.spatial.cKDTree",
+    "scipy.spatial.KDTree",
+    "sklearn.neighbors.NearestNeighbors",
+    "sklearn.neighbors.KDTree",
+    "sklearn.neighbors.BallTree",
+    "open3d.geometry.KDTreeFlann",
+    "kiss_icp.mapping.VoxelHashMap",
+    "kiss_icp.pybind.kiss_icp_pybind._VoxelHashMap",
+]
+
+
+def _float_array(value, what: str = "your result"):
+    try:
+        return np.asarray(value, dtype=float), None
+    except (TypeError, ValueError):
+        return None, f"{what} is {type(value).__name__}, not an array of numbers"
+
+
+# ============================================================================================
+# nearest_neighbors
+# ============================================================================================
+
+def _nn_compare(src, dst):
+    """(indices, distances): distances as expected; each index must point at a dst point at that
+    distance (any of several equally close points is right)."""
+    S = np.asarray(src, dtype=float)
+    D = np.asarray(dst, dtype=float)
+
+    def compare(got, expected):
+        if got is None:
+            return "your function returned None (a missing `return`?)"
+        if not isinstance(got, (tuple, list)) or len(got) != 2:
+            return (f"expected a tuple (indices, distances), got {type(got).__name__}"
+                    + (f" of length {len(got)}" if isinstance(got, (tuple, list)) else ""))
+        idx, dist = got
+        exp_idx, exp_dist = expected
+        d, problem = _float_array(dist, "distances")
+        if problem:
+            return problem
+        if d.shape != np.shape(exp_dist):
+            return (f"distances: shape {d.shape} instead of {np.shape(exp_dist)} (one distance per "
+                    f"src point)")
+        try:
+            i = np.asarray(idx)
+            if i.dtype.kind == "f" and np.all(np.isfinite(i)) and np.all(i == np.round(i)):
+                i = i.astype(np.intp)
+        except (TypeError, ValueError):
+            return f"indices: {type(idx).__name__} is not an array of integers"
+        if i.shape != np.shape(exp_idx):
+            return f"indices: shape {i.shape} instead of {np.shape(exp_idx)} (one index per src point)"
+        if i.dtype.kind not in "iu":
+            return f"indices: expected integers, got dtype {i.dtype}"
+        if np.any((i < 0) | (i >= len(D))):
+            return f"indices: values must be in 0..{len(D) - 1} (indices into dst)"
+        problem = compare_arrays(d, exp_dist, atol=1e-9, rtol=1e-9)
+        if problem:
+            return "distances: " + problem
+        ei = np.asarray(exp_idx, dtype=np.intp)
+        differ = i != ei
+        if np.any(differ):
+            # a different index is right only if that dst point is exactly as close (a tie)
+            mine = np.linalg.norm(S[differ] - D[i[differ]], axis=1)
+            theirs = np.linalg.norm(S[differ] - D[ei[differ]], axis=1)
+            bad = np.abs(mine - theirs) > 1e-9 + 1e-9 * theirs
+            if np.any(bad):
+                k = int(np.flatnonzero(differ)[np.argmax(bad)])
+                return (f"indices: the nearest dst point of src[{k}] is dst[{int(ei[k])}] "
+                        f"({np.linalg.norm(S[k] - D[ei[k]]):.6g} away), you returned dst[{int(i[k])}] "
+                        f"({np.linalg.norm(S[k] - D[i[k]]):.6g} away)")
+        return None
+    return compare
+
+
+def _nn_case(description: str, src, dst, **extra) -> Case:
+    return Case(description, (src, dst), compare=_nn_compare(src, dst), **extra)
+
+
+def _nn_basic(rng):
+    src = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [0.0, 5.0, 1.0]])
+    dst = np.array([[3.0, 4.0, 0.0], [10.0, 0.0, 2.0], [0.5, 5.0, 1.0], [9.0, 9.0, 9.0]])
+    a = rng.uniform(-2, 2, (40, 3))
+    b = rng.uniform(-2, 2, (60, 3))
+    return [
+        _nn_case("three points, hand-checkable: distances 5, 2 and 0.5", src, dst),
+        _nn_case("40 random src points, 60 random dst points in a 4 m cube", a, b),
+        _nn_case("src is a subset of dst (every distance 0)", b[::3].copy(), b),
+    ]
+
+
+def _nn_hidden(rng):
+    a = rng.uniform(-10, 10, (400, 3))
+    b = rng.uniform(-10, 10, (700, 3))
+    far = np.array([4e5, -1e6, 3e5])
+    c = far + rng.uniform(0, 1, (50, 3))
+    d = far + rng.uniform(0, 1, (80, 3))
+    dup = rng.uniform(0, 1, (30, 3))
+    dup_dst = np.vstack([dup, dup])                  # every dst point twice: either index is right
+    s, t = rng.uniform(-3, 3, (25, 3)), rng.uniform(-3, 3, (25, 3))
+    return [
+        _nn_case("400 src and 700 dst points in a 20 m cube", a, b),
+        _nn_case("as many src as dst points (25 each: which way round is the search?)", s, t),
+        _nn_case("a single dst point: every src point pairs with it", a[:10].copy(), b[:1].copy()),
+        _nn_case("clouds 1000 km from the origin (precision of the distance)", c, d),
+        _nn_case("dst contains every point twice (ties: either copy is right)", dup + 0.01, dup_dst),
+        _nn_case("points given as Python lists", a[:5].tolist(), b[:7].tolist()),
+        _nn_case("src and dst identical (distance 0, index i for point i)", b[:50].copy(), b[:50].copy()),
+    ]
+
+
+def _nn_brute(src, dst, metric="l2", squared=False, reverse=False, argmax=False):
+    S, D = np.asarray(src, dtype=float), np.asarray(dst, dtype=float)
+    if reverse:
+        S, D = D, S
+    diff = S[:, None, :] - D[None, :, :]
+    if metric == "l1":
+        dm = np.abs(diff).sum(axis=2)
+    else:
+        dm = np.sqrt((diff**2).sum(axis=2))
+    idx = np.argmax(dm, axis=1) if argmax else np.argmin(dm, axis=1)
+    dist = dm[np.arange(len(S)), idx]
+    return idx, dist**2 if squared else dist
+
+
+def _nn_imprecise(got, expected, case) -> bool:
+    if "1000 km" not in case.description:
+        return False
+    try:
+        d, e = np.asarray(got[1], dtype=float), np.asarray(expected[1], dtype=float)
+        return d.shape == e.shape and bool(np.all(np.abs(d - e) <= 0.05))
+    except Exception:
+        return False
+
+
+def _nn_swapped(got, expected, case) -> bool:
+    try:
+        return (np.allclose(np.asarray(got[0], dtype=float), expected[1])
+                and np.array_equal(np.asarray(got[1], dtype=float), np.asarray(expected[0], dtype=float)))
+    except Exception:
+        return False
+
+
+register(Exercise(
+    id="m03.nearest_neighbors", function="nearest_neighbors",
+    reference=lambda src, dst: nearest_neighbors(src, dst, method="brute"),
+    signature="nearest_neighbors(src, dst) -> (indices (N,), distances (N,))",
+    groups={"basic": _nn_basic, "hidden": _nn_hidden},
+    mistakes=[
+        Mistake("the distances are squared: return the Euclidean distance |src_i - dst_j|, i.e. the "
+                "square root of the sum of squared differences.",
+                wrong=lambda s, d: _nn_brute(s, d, squared=True)),
+        Mistake("these are the nearest src points of each dst point: the search goes the other way, "
+                "one result per src point, indexing into dst.",
+                wrong=lambda s, d: _nn_brute(s, d, reverse=True)),
+        Mistake("argmax instead of argmin: this is the farthest point, not the nearest.",
+                wrong=lambda s, d: _nn_brute(s, d, argmax=True)),
+        Mistake("the distances are sums of absolute differences (L1); use the Euclidean norm.",
+                wrong=lambda s, d: _nn_brute(s, d, metric="l1")),
+        Mistake("the tuple is (distances, indices); return (indices, distances).", detect=_nn_swapped),
+        Mistake("precision lost far from the origin: the expanded form |a|² - 2 a·b + |b|² "
+                "cancels when |b|² ~ 1e12 m², so some nearest neighbours and "
+                "distances are off; subtract a common origin (e.g. dst's mean) first, or use the "
+                "differences src_i - dst_j directly.",
+                detect=_nn_imprecise),
+    ],
+    shortcuts=SEARCH_SHORTCUTS,
+    time_limit=30.0,
+))
+
+
+# ============================================================================================
+# voxel_downsample
+# ============================================================================================
+
+def _rows_as_set_compare(atol: float = 1e-9):
+    """(M,3) rows in any order: every expected row matched by exactly one row of the result."""
+    def compare(got, expected):
+        if got is None:
+            return "your function returned None (a missing `return`?)"
+        arr, problem = _float_array(got)
+        if problem:
+            return problem
+        exp = np.asarray(expected, dtype=float)
+        if arr.ndim != 2 or arr.shape[1:] != (3,):
+            return f"shape {arr.shape}: expected (M,3), one row per occupied voxel"
+        if len(arr) != len(exp):
+            return (f"{len(arr)} points instead of {len(exp)}: the cloud occupies {len(exp)} voxels, "
+                    f"and each voxel gives exactly one point")
+        if not np.all(np.isfinite(arr)):
+            return "some values are NaN or infinite"
+        if len(exp) == 0:
+            return None
+        dist, idx = cKDTree(arr).query(exp)
+        bad = dist > atol + 1e-9 * np.abs(exp).max(axis=1)
+        if np.any(bad) or len(np.unique(idx)) != len(idx):
+            k = int(np.argmax(bad)) if np.any(bad) else 0
+            return (f"{int(bad.sum())} of {len(exp)} expected points have no match in your result (rows "
+                    f"may be in any order); e.g. expected {np.array2string(exp[k], precision=5)}, the "
+                    f"closest of yours is {dist[k]:.3g} away")
+        return None
+    return compare
+
+
+def _vd_basic(rng):
+    four = np.array([[0.1, 0.2, 0.3], [0.3, 0.4, 0.5], [1.5, 0.5, 0.5], [1.9, 0.1, 0.9]])
+    cloud = rng.uniform(0, 3, (300, 3))
+    neg = np.array([[-0.2, 0.1, 0.1], [0.2, 0.1, 0.1], [-0.6, -0.4, 0.3], [-0.9, -0.1, 0.7]])
+    return [
+        Case("four points in two voxels of size 1 m: centroids (0.2, 0.3, 0.4) and (1.7, 0.3, 0.7)",
+             (four, 1.0)),
+        Case("300 random points in a 3 m cube, voxel size 0.5 m", (cloud, 0.5)),
+        Case("negative coordinates: -0.2 lies in voxel floor(-0.2) = -1, not 0", (neg, 1.0)),
+    ]
+
+
+def _vd_hidden(rng):
+    scene = room_scene(1500, seed=rng)
+    far = rng.uniform(-1, 1, (200, 3)) + [-37.3, 12.1, -5.5]
+    boundary = np.array([[1.0, 0.5, 0.0], [0.99, 0.49, 0.01], [1.01, 0.51, -0.01], [-1.0, -0.5, 0.0]])
+    return [
+        Case("a room scene of 1500 points, voxel size 0.3 m", (scene, 0.3)),
+        Case("the same scene, voxel size 2 m (many points per voxel)", (scene, 2.0)),
+        Case("a tiny voxel of 1 mm: every point is its own voxel", (scene[:200], 0.001)),
+        Case("all points in one 50 m voxel: a single centroid", (scene[:100] + 10.0, 50.0)),
+        Case("a cluster around (-37, 12, -5.5): voxels are anchored at the origin, not at the cloud",
+             (far, 0.7)),
+        Case("points on and next to voxel boundaries (0.5 m voxels)", (boundary, 0.5)),
+        Case("points given as a Python list", (scene[:50].tolist(), 0.4)),
+    ]
+
+
+def _vd_keys(points, v, how):
+    P = np.asarray(points, dtype=float)
+    if how == "round":
+        return np.round(P / v).astype(np.int64)
+    if how == "trunc":
+        return (P / v).astype(np.int64)
+    if how == "min":
+        return np.floor((P - P.min(axis=0)) / v).astype(np.int64)
+    return np.floor(P / v).astype(np.int64)
+
+
+def _vd_variant(points, voxel_size, how="floor", reduce="centroid"):
+    P = np.asarray(points, dtype=float)
+    keys = _vd_keys(P, voxel_size, how)
+    uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    if reduce == "centre":
+        return (uniq + 0.5) * voxel_size
+    if reduce == "sum":
+        out = np.zeros((len(uniq), 3))
+        np.add.at(out, inverse, P)
+        return out
+    out = np.zeros((len(uniq), 3))
+    np.add.at(out, inverse, P)
+    return out / np.bincount(inverse)[:, None]
+
+
+register(Exercise(
+    id="m03.voxel_downsample", function="voxel_downsample",
+    reference=lambda points, voxel_size: voxel_downsample(points, voxel_size),
+    signature="voxel_downsample(points, voxel_size) -> (M,3)",
+    groups={"basic": _vd_basic, "hidden": _vd_hidden},
+    compare=_rows_as_set_compare(),
+    mistakes=[
+        Mistake("each voxel is represented by its first point; the exercise asks for the centroid (the "
+                "mean of all points in the voxel).",
+                wrong=lambda p, v: voxel_downsample(p, v, reduce="first")),
+        Mistake("the voxel index was rounded (np.round(p / v)); it is floor(p / v): a voxel spans "
+                "[i v, (i + 1) v).", wrong=lambda p, v: _vd_variant(p, v, how="round")),
+        Mistake("the voxel index was truncated towards zero (int(p / v) / astype(int)): -0.2 m then falls "
+                "into voxel 0 with +0.2 m; use np.floor.", wrong=lambda p, v: _vd_variant(p, v, how="trunc")),
+        Mistake("the voxel centre (i + 1/2) v is returned, not the centroid of the points in the voxel.",
+                wrong=lambda p, v: _vd_variant(p, v, reduce="centre")),
+        Mistake("the voxel grid is anchored at the cloud's minimum; the course's voxels are floor(p / v), "
+                "anchored at the origin (the same grid for every scan).",
+                wrong=lambda p, v: _vd_variant(p, v, how="min")),
+        Mistake("the points of a voxel were summed but not divided by their number.",
+                wrong=lambda p, v: _vd_variant(p, v, reduce="sum")),
+    ],
+    shortcuts=["odolib.sampling.voxel_downsample", "odolib.voxel_map.VoxelHashMap",
+               "open3d.geometry.PointCloud.voxel_down_sample", *KISS_SHORTCUTS],
+    time_limit=20.0,
+))
+
+
+# ============================================================================================
+# ICP (point-to-point and point-to-plane)
+# ============================================================================================
+
+def _pose_problem(T) -> tuple[np.ndarray | None, str | None]:
+    arr, problem = _float_array(T, "T")
+    if problem:
+        return None, problem
+    if arr.shape != (4, 4):
+        return None, f"T has shape {arr.shape}; expected the (4,4) homogeneous matrix T_dst_src"
+    if not np.all(np.isfinite(arr)):
+        return None, "T contains NaN or infinite values"
+    if not np.allclose(arr[3], [0, 0, 0, 1], atol=1e-9):
+        return None, f"the last row of T must be [0, 0, 0, 1], got {arr[3].tolist()}"
+    R = arr[:3, :3]
+    det = np.linalg.det(R)
+    if det < 0:
+        return None, (f"det(R) = {det:.3f}: T contains a reflection, not a rotation (flip the sign of "
+                      f"the last singular vector when det(U Vᵀ) < 0, as in m02's Umeyama)")
+    ortho = np.abs(R.T @ R - np.eye(3)).max()
+    if ortho > 1e-6:
+        return None, (f"the rotation block is not orthonormal (max |RᵀR − I| = {ortho:.2g}); a "
+                      f"linearised rotation I + [a]x must be turned back into a rotation")
+    return arr, None
+
+
+def _pair_rms(T, src, dst, max_distance, normals=None):
+    moved = g.transform_points(T, src)
+    d, j = cKDTree(dst).query(moved, distance_upper_bound=max_distance)
+    keep = np.isfinite(d)
+    if not keep.any():
+        return float("inf")
+    if normals is None:
+        return float(np.sqrt(np.mean(d[keep] ** 2)))
+    res = np.einsum("ij,ij->i", moved[keep] - dst[j[keep]], normals[j[keep]])
+    return float(np.sqrt(np.mean(res**2)))
+
+
+def _icp_compare(max_iterations, t_tol, r_tol, plane=False):
+    """(T, info): T within (t_tol [m], r_tol [rad]) of the expected; info a dict whose
+    'iterations' is 1..max_iterations and whose 'rms' is the expected RMS (at the returned T, or
+    that of the last iteration's pairs before its update)."""
+
+    def compare(got, expected):
+        if got is None:
+            return "your function returned None (a missing `return`?)"
+        if not isinstance(got, (tuple, list)) or len(got) != 2:
+            return (f"expected a tuple (T, info), got {type(got).__name__}"
+                    + (f" of length {len(got)}" if isinstance(got, (tuple, list)) else ""))
+        T, problem = _pose_problem(got[0])
+        if problem:
+            return problem
+        T_exp = np.asarray(expected[0], dtype=float)
+        E = g.invert_pose(T_exp) @ T
+        dt = float(np.linalg.norm(E[:3, 3]))
+        dr = g.rotation_angle(E[:3, :3])
+        if dt > t_tol or dr > r_tol:
+            return (f"T differs from the expected transform by {dt:.3g} m and {np.degrees(dr):.3g}° "
+                    f"(tolerance {t_tol:g} m, {np.degrees(r_tol):.2g}°); expected T =\n"
+                    f"{describe(T_exp)}")
+        info = got[1]
+        if not isinstance(info, dict):
+            return f"info must be a dict with the keys 'iterations' and 'rms', got {type(info).__name__}"
+        missing = [k for k in ("iterations", "rms") if k not in info]
+        if missing:
+            return f"info lacks the key(s) {missing}; it must hold 'iterations' and 'rms'"
+        try:
+            it = float(info["iterations"])
+            rms = float(info["rms"])
+        except (TypeError, ValueError):
+            return "info['iterations'] and info['rms'] must be numbers"
+        if it != int(it) or not 1 <= it <= max_iterations:
+            return (f"info['iterations'] = {info['iterations']!r}: the number of iterations done, a "
+                    f"whole number from 1 to max_iterations = {max_iterations}")
+        exp_info = expected[1] if isinstance(expected[1], dict) else {}
+        accepted = [float(exp_info.get("rms", np.nan))]
+        if exp_info.get("rms_history"):
+            accepted.append(float(exp_info["rms_history"][-1]))     # the RMS before the last update
+        if not any(abs(rms - a) <= 1e-4 + 0.02 * a for a in accepted if np.isfinite(a)):
+            what = "point-to-plane distances |(T p - q)·n|" if plane else "pair distances"
+            return (f"info['rms'] = {rms:.6g}, but the RMS of the kept {what} at the returned T is "
+                    f"{accepted[0]:.6g}")
+        return None
+    return compare
+
+
+def _icp_case(description, src, dst, T_init=None, max_iterations=60, tolerance=1e-9,
+              max_distance=np.inf, t_tol=1e-5, r_tol=1e-5, defaults=False, **extra) -> Case:
+    kwargs = {} if defaults else {"max_iterations": max_iterations, "tolerance": tolerance}
+    if T_init is not None:
+        kwargs["T_init"] = T_init
+    if np.isfinite(max_distance):
+        kwargs["max_distance"] = max_distance
+    iters = max_iterations if not defaults else 10_000
+    return Case(description, (src, dst), kwargs,
+                compare=_icp_compare(iters, t_tol, r_tol), **extra)
+
+
+def _moved(dst_points, T_dst_src):
+    """The src cloud: dst points expressed in the src frame (src = T^-1 dst)."""
+    return g.transform_points(g.invert_pose(T_dst_src), dst_points)
+
+
+def _outlier_points(rng, n, height=5.0):
+    return rng.uniform(-2, 2, (n, 3)) + [0.0, 0.0, height]
+
+
+def _p2p_basic(rng):
+    ring = outline_2d(240, seed=rng)
+    T1 = g.se3(g.rot_z(np.radians(10)), [0.3, -0.2, 0.0])
+    room = room_scene(900, seed=rng)
+    T2 = random_pose(np.radians(8), 0.25, seed=rng)
+    T3 = random_pose(np.radians(120), 2.0, seed=rng)
+    guess3 = T3 @ random_pose(np.radians(3), 0.1, seed=rng)
+    T4 = random_pose(np.radians(5), 0.2, seed=rng)
+    src4 = np.vstack([_moved(room[::2], T4), _outlier_points(rng, 90)])
+    return [
+        _icp_case("a planar outline (all z = 0) turned by 10° and shifted 0.36 m; src = every 2nd dst "
+                  "point", _moved(ring[::2], T1), ring),
+        _icp_case("a room scene moved by 8° and 0.25 m, called with the default arguments",
+                  _moved(room[::2], T2), room, defaults=True),
+        _icp_case("a large motion (120°, 2 m) with an initial guess T_init 3° / 0.1 m from it",
+                  _moved(room[::3], T3), room, T_init=guess3),
+        _icp_case("20 % of src are points 5 m above the scene (no counterpart): max_distance = 0.5 m",
+                  src4, room, max_distance=0.5),
+    ]
+
+
+def _p2p_hidden(rng):
+    cases = []
+    for i in range(2):
+        dst = room_scene(800, seed=rng)
+        T = random_pose(rng.uniform(0.05, 0.2), rng.uniform(0.1, 0.4), seed=rng)
+        cases.append(_icp_case(f"a random room scene and motion #{i + 1}", _moved(dst[rng.permutation(800)[:350]], T),
+                               dst))
+    dst = room_scene(900, seed=rng)
+    T = random_pose(0.1, 0.3, seed=rng)
+    crop = dst[dst[:, 0] > 0.0]
+    cases.append(_icp_case("src covers only part of the scene (x > 0)", _moved(crop, T), dst))
+    # clutter 0.4-0.5 m above open floor and far outliers; max_distance 0.3 m rejects both
+    floor = dst[(np.abs(dst[:, 2]) < 0.1) & (dst[:, 0] < -2.5) & (dst[:, 1] < 0.0)]
+    clutter = floor[rng.choice(len(floor), 60)] + [0.0, 0.0, 0.0]
+    clutter[:, 2] = rng.uniform(0.42, 0.5, len(clutter))
+    T = random_pose(0.04, 0.08, seed=rng)
+    src = np.vstack([_moved(dst[::2], T), _moved(clutter, T), _moved(_outlier_points(rng, 40), T)])
+    cases.append(_icp_case("points hanging 0.42-0.5 m above the floor and 5 m above the scene, "
+                           "max_distance = 0.3 m (compare distances, not squared distances)",
+                           src, dst, max_distance=0.3))
+    ring = outline_2d(300, seed=rng)
+    T = g.se3(g.rot_z(-0.25), [-0.4, 0.3, 0.0])
+    cases.append(_icp_case("a planar outline turned by -14° (coplanar points: mind the reflection)",
+                           _moved(ring[1::2], T), ring))
+    box = box_surface(700, size=(2.0, 1.0, 0.6), seed=rng)
+    T = random_pose(0.5, 0.5, seed=rng)
+    cases.append(_icp_case("a box 2 x 1 x 0.6 m turned by 29°, initial guess 5° away", _moved(box[::2], T),
+                           box, T_init=T @ random_pose(0.08, 0.05, seed=rng)))
+    a = room_scene(1200, seed=rng, noise=0.003)
+    T = random_pose(0.06, 0.15, seed=rng)
+    b = _moved(room_scene(1200, seed=rng, noise=0.003), T)
+    cases.append(_icp_case("two independent noisy samplings of the scene (the result is where the "
+                           "iteration settles, not the true motion)", b, a, max_distance=1.0,
+                           max_iterations=40, tolerance=1e-7, t_tol=2e-3, r_tol=1e-3))
+    cases.append(_icp_case("max_iterations = 3: stop after three iterations even if not converged",
+                           _moved(dst[::2], random_pose(0.2, 0.5, seed=rng)), dst, max_iterations=3))
+    return cases
+
+
+def _icp_variant(src, dst, T_init=None, max_iterations=50, tolerance=1e-6, max_distance=np.inf,
+                 compose="left", reflection_fix=True, squared_rejection=False):
+    """A point-to-point ICP loop with selectable slips (the mistake models)."""
+    S = np.asarray(src, dtype=float)
+    D = np.asarray(dst, dtype=float)
+    T = np.eye(4) if T_init is None else np.asarray(T_init, dtype=float).copy()
+    tree = cKDTree(D)
+    prev = None
+    it = 0
+    for it in range(1, max_iterations + 1):
+        moved = S @ T[:3, :3].T + T[:3, 3]
+        d, j = tree.query(moved)
+        keep = d**2 <= max_distance if squared_rejection else d <= max_distance
+        p, q = moved[keep], D[j[keep]]
+        mp, mq = p.mean(axis=0), q.mean(axis=0)
+        U, _, Vt = np.linalg.svd((q - mq).T @ (p - mp))
+        Sd = np.diag([1.0, 1.0, np.linalg.det(U @ Vt) if reflection_fix else 1.0])
+        R = U @ Sd @ Vt
+        dT = _raw(R, mq - R @ mp)
+        T = dT @ T if compose == "left" else T @ dT
+        rms = float(np.sqrt(np.mean(d[keep] ** 2)))
+        if prev is not None and abs(prev - rms) < tolerance:
+            break
+        prev = rms
+    d, _ = tree.query(S @ T[:3, :3].T + T[:3, 3])
+    keep = d <= max_distance
+    return T, {"iterations": it, "rms": float(np.sqrt(np.mean(d[keep] ** 2)))}
+
+
+def _raw(R, t):
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+def _p2p_kwargs(kw: dict) -> dict:
+    return {k: v for k, v in kw.items() if k in ("T_init", "max_iterations", "tolerance", "max_distance")}
+
+
+def _p2p_ref(src, dst, T_init=None, max_iterations=50, tolerance=1e-6, max_distance=np.inf):
+    return icp_point_to_point(src, dst, T_init=T_init, max_iterations=max_iterations, tolerance=tolerance,
+                              max_distance=max_distance)
+
+
+def _with(**changes):
+    """A mistake model: the reference with some arguments replaced."""
+    def wrong(src, dst, T_init=None, max_iterations=50, tolerance=1e-6, max_distance=np.inf):
+        args = dict(T_init=T_init, max_iterations=max_iterations, tolerance=tolerance,
+                    max_distance=max_distance)
+        args.update(changes)
+        if callable(args.get("max_distance")):
+            args["max_distance"] = args["max_distance"](max_distance)
+        return _p2p_ref(src, dst, **args)
+    return wrong
+
+
+def _det_negative(got, expected, case) -> bool:
+    try:
+        return float(np.linalg.det(np.asarray(got[0], dtype=float)[:3, :3])) < 0
+    except Exception:
+        return False
+
+
+def _inverse(src, dst, **kw):
+    T, info = _p2p_ref(src, dst, **kw)
+    return g.invert_pose(T), info
+
+
+register(Exercise(
+    id="m03.icp_point_to_point", function="icp_point_to_point", reference=_p2p_ref,
+    signature="icp_point_to_point(src, dst, T_init=eye(4), max_iterations=..., tolerance=..., "
+              "max_distance=inf) -> (T (4,4), info)",
+    groups={"basic": _p2p_basic, "hidden": _p2p_hidden},
+    mistakes=[
+        Mistake("no outlier rejection: pairs farther apart than max_distance must be left out of the "
+                "SVD step (they have no true counterpart and pull the estimate).",
+                wrong=_with(max_distance=np.inf)),
+        Mistake("the rejection compares squared distances with max_distance (d² ≤ max_distance); "
+                "compare the distance itself, d ≤ max_distance.",
+                wrong=lambda s, d, **kw: _icp_variant(s, d, **kw, squared_rejection=True)),
+        Mistake("T_init is ignored: the first association must use the initial guess, src moved by "
+                "T_init.", wrong=_with(T_init=None)),
+        Mistake("the increment is composed on the wrong side: the step dT is estimated between T·src and "
+                "dst, so the update is T ← dT @ T, not T @ dT.",
+                wrong=lambda s, d, **kw: _icp_variant(s, d, **kw, compose="right")),
+        Mistake("T maps the wrong way: the result must map src into dst (dst ≈ R src + t), yours is "
+                "its inverse.", wrong=_inverse),
+        Mistake("only one iteration is done: ICP repeats associate / estimate until the RMS changes "
+                "by less than `tolerance` or max_iterations is reached.",
+                wrong=_with(max_iterations=1)),
+        Mistake("the SVD step has no reflection fix: with coplanar points U Vᵀ can have det = -1 "
+                "(m02): use R = U diag(1, 1, det(U Vᵀ)) Vᵀ.", detect=_det_negative),
+    ],
+    shortcuts=ICP_SHORTCUTS,
+    time_limit=60.0,
+))
+
+
+# ============================================================================================
+# estimate_normals
+# ============================================================================================
+
+def _normals_compare(got, expected):
+    if got is None:
+        return "your function returned None (a missing `return`?)"
+    arr, problem = _float_array(got)
+    if problem:
+        return problem
+    exp = np.asarray(expected, dtype=float)
+    if arr.shape != exp.shape:
+        return f"shape {arr.shape} instead of {exp.shape} (one normal per point)"
+    if not np.all(np.isfinite(arr)):
+        return "some normals are NaN or infinite"
+    norms = np.linalg.norm(arr, axis=1)
+    if np.any(np.abs(norms - 1.0) > 1e-6):
+        k = int(np.argmax(np.abs(norms - 1.0)))
+        return f"normal {k} has length {norms[k]:.6g}; normals must be unit vectors"
+    cos = np.abs(np.einsum("ij,ij->i", arr, exp))
+    bad = cos < 1.0 - 1e-6
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        ang = np.degrees(np.arccos(np.clip(cos[k], -1, 1)))
+        return (f"{int(bad.sum())} of {len(exp)} normals point elsewhere (either sign is accepted); "
+                f"e.g. normal {k}: got {np.array2string(arr[k], precision=4)}, expected ±"
+                f"{np.array2string(exp[k], precision=4)} ({ang:.3g}° apart)")
+    return None
+
+
+def _plane(rng, n, normal, noise):
+    normal = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
+    u = np.cross(normal, [0.3, -0.5, 0.8])
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    ab = rng.uniform(-2, 2, (n, 2))
+    return ab[:, :1] * u + ab[:, 1:] * v + rng.normal(0, noise, (n, 1)) * normal + rng.uniform(-5, 5, 3)
+
+
+def _sphere(rng, n, radius=1.5):
+    p = rng.normal(size=(n, 3))
+    return radius * p / np.linalg.norm(p, axis=1, keepdims=True)
+
+
+def _en_basic(rng):
+    return [
+        Case("a tilted plane with normal (1, 2, 2)/3 and 1 mm noise, k = 10",
+             (_plane(rng, 300, [1.0, 2.0, 2.0], 0.001),), {"k": 10}),
+        Case("points on a sphere of radius 1.5 m (normals radial), k = 8", (_sphere(rng, 400),), {"k": 8}),
+        Case("the room scene (floor, walls, box, pillar), k = 12", (room_scene(600, seed=rng),), {"k": 12}),
+    ]
+
+
+def _en_hidden(rng):
+    return [
+        Case("a noisy room scene (3 mm), k = 15", (room_scene(900, seed=rng, noise=0.003),), {"k": 15}),
+        Case("a box surface (edges and corners), k = 10", (box_surface(500, size=(1.0, 2.0, 0.5), seed=rng),),
+             {"k": 10}),
+        Case("the smallest neighbourhood, k = 3 (the point and its two nearest neighbours)",
+             (_plane(rng, 200, [0.0, 0.0, 1.0], 0.01),), {"k": 3}),
+        Case("a sphere, k = 25 (wide neighbourhoods: the mean must be subtracted)", (_sphere(rng, 600, 1.0),),
+             {"k": 25}),
+        Case("a plane 100 m from the origin, k = 10", (_plane(rng, 300, [0.2, -1.0, 0.4], 0.002) + 100.0,),
+             {"k": 10}),
+        Case("k larger than the number of points (invalid)", (rng.normal(size=(5, 3)),), {"k": 10},
+             raises=ValueError),
+    ]
+
+
+def _en_variant(points, k=10, which="smallest", centred=True, self_included=True):
+    P = np.asarray(points, dtype=float)
+    if self_included:
+        _, nbr = cKDTree(P).query(P, k=k)
+    else:
+        _, nbr = cKDTree(P).query(P, k=k + 1)
+        nbr = nbr[:, 1:]
+    Q = P[nbr]
+    if centred:
+        Q = Q - Q.mean(axis=1, keepdims=True)
+    C = np.einsum("nki,nkj->nij", Q, Q)
+    _, V = np.linalg.eigh(C)
+    col = {"smallest": 0, "largest": 2, "middle": 1}[which]
+    return V[:, :, col]
+
+
+register(Exercise(
+    id="m03.estimate_normals", function="estimate_normals",
+    reference=lambda points, k=10: estimate_normals(points, k=k),
+    signature="estimate_normals(points, k=10) -> (N,3) unit normals",
+    groups={"basic": _en_basic, "hidden": _en_hidden},
+    compare=_normals_compare,
+    mistakes=[
+        Mistake("this is the eigenvector of the LARGEST eigenvalue, the direction in which the "
+                "neighbourhood spreads most; the normal is the one of the smallest (np.linalg.eigh sorts "
+                "eigenvalues in ascending order: take column 0).",
+                wrong=lambda p, k=10: _en_variant(p, k, which="largest")),
+        Mistake("the eigenvector of the middle eigenvalue: the normal belongs to the smallest one "
+                "(column 0 of np.linalg.eigh).", wrong=lambda p, k=10: _en_variant(p, k, which="middle")),
+        Mistake("the neighbourhood's mean was not subtracted: the covariance is the sum of "
+                "(p_j - mu)(p_j - mu)ᵀ, not of p_j p_jᵀ.",
+                wrong=lambda p, k=10: _en_variant(p, k, centred=False)),
+        Mistake("the k neighbours exclude the point itself; the exercise counts the point itself among "
+                "its k nearest points.", wrong=lambda p, k=10: _en_variant(p, k, self_included=False)),
+    ],
+    shortcuts=["odolib.normals.estimate_normals", "odolib.normals.neighborhood_covariances",
+               "odolib.normals.plane_covariances", "open3d.geometry.PointCloud.estimate_normals"],
+    time_limit=30.0,
+))
+
+
+# ============================================================================================
+# icp_point_to_plane
+# ============================================================================================
+
+def _p2l_ref(src, dst, dst_normals, T_init=None, max_iterations=30, tolerance=1e-6, max_distance=np.inf):
+    return icp_point_to_plane(src, dst, dst_normals, T_init=T_init, max_iterations=max_iterations,
+                              tolerance=tolerance, max_distance=max_distance)
+
+
+def _p2l_case(description, src, dst, normals, T_init=None, max_iterations=30, tolerance=1e-10,
+              max_distance=np.inf, t_tol=1e-4, r_tol=1e-4) -> Case:
+    kwargs = {"max_iterations": max_iterations, "tolerance": tolerance}
+    if T_init is not None:
+        kwargs["T_init"] = T_init
+    if np.isfinite(max_distance):
+        kwargs["max_distance"] = max_distance
+    return Case(description, (src, dst, normals), kwargs,
+                compare=_icp_compare(max_iterations, t_tol, r_tol, plane=True))
+
+
+def _independent(rng, n, angle, shift, noise=0.0):
+    dst = room_scene(n, seed=rng, noise=noise)
+    T = random_pose(angle, shift, seed=rng)
+    src = _moved(room_scene(n, seed=rng, noise=noise), T)
+    return src, dst, estimate_normals(dst, k=10)
+
+
+def _p2l_basic(rng):
+    src, dst, n = _independent(rng, 1200, 0.1, 0.3)
+    room = room_scene(1000, seed=rng)
+    nr = estimate_normals(room, k=10)
+    T = random_pose(np.radians(100), 1.5, seed=rng)
+    return [
+        _p2l_case("two independent samplings of the room scene, 6° and 0.3 m apart (the point-to-plane "
+                  "result differs from point-to-point here)", src, dst, n, max_distance=1.0),
+        _p2l_case("src = every 2nd dst point, moved by 100° and 1.5 m, T_init 3° / 0.1 m from the truth",
+                  _moved(room[::2], T), room, nr, T_init=T @ random_pose(0.05, 0.1, seed=rng)),
+    ]
+
+
+def _p2l_hidden(rng):
+    src, dst, n = _independent(rng, 1500, 0.08, 0.25, noise=0.002)
+    src2, dst2, n2 = _independent(rng, 1000, 0.15, 0.4)
+    src3 = np.vstack([src2, _outlier_points(rng, 150)])
+    box = box_surface(900, size=(2.0, 1.5, 1.0), seed=rng)
+    T = random_pose(0.2, 0.3, seed=rng)
+    box_src = _moved(box_surface(900, size=(2.0, 1.5, 1.0), seed=rng), T)
+    return [
+        _p2l_case("independent noisy samplings (2 mm) of the room, 4.6° and 0.25 m apart", src, dst, n,
+                  max_distance=1.0),
+        _p2l_case("15 % of src are points 5 m above the scene, max_distance = 0.8 m", src3, dst2, n2,
+                  max_distance=0.8),
+        _p2l_case("two samplings of a box surface, 11° and 0.3 m apart", box_src, box,
+                  estimate_normals(box, k=10), max_distance=1.0),
+        _p2l_case("src and dst identical: T stays the identity, rms 0", dst2[:400].copy(), dst2, n2),
+    ]
+
+
+def _p2l_as_p2p(src, dst, dst_normals, T_init=None, max_iterations=30, tolerance=1e-6, max_distance=np.inf):
+    T, info = icp_point_to_point(src, dst, T_init=T_init, max_iterations=max_iterations,
+                                 tolerance=tolerance, max_distance=max_distance)
+    info = dict(info)
+    info["rms"] = _pair_rms(T, np.asarray(src, float), np.asarray(dst, float), max_distance,
+                            np.asarray(dst_normals, float))
+    return T, info
+
+
+def _p2l_with(**changes):
+    def wrong(src, dst, dst_normals, T_init=None, max_iterations=30, tolerance=1e-6, max_distance=np.inf):
+        args = dict(T_init=T_init, max_iterations=max_iterations, tolerance=tolerance, max_distance=max_distance)
+        args.update(changes)
+        return _p2l_ref(src, dst, dst_normals, **args)
+    return wrong
+
+
+register(Exercise(
+    id="m03.icp_point_to_plane", function="icp_point_to_plane", reference=_p2l_ref,
+    signature="icp_point_to_plane(src, dst, dst_normals, T_init=eye(4), max_iterations=..., tolerance=..., "
+              "max_distance=inf) -> (T (4,4), info)",
+    groups={"basic": _p2l_basic, "hidden": _p2l_hidden},
+    mistakes=[
+        Mistake("this is the point-to-point result: the step must minimise the point-to-plane residuals "
+                "((R p + t - q) · n), i.e. solve A x = b with rows A_i = [(p_i × n_i)ᵀ, n_iᵀ] and "
+                "b_i = n_iᵀ (q_i - p_i) (Low 2004).", wrong=_p2l_as_p2p),
+        Mistake("no outlier rejection: pairs farther apart than max_distance must be left out of the step.",
+                wrong=_p2l_with(max_distance=np.inf)),
+        Mistake("T_init is ignored: the first association must use src moved by T_init.",
+                wrong=_p2l_with(T_init=None)),
+    ],
+    shortcuts=ICP_SHORTCUTS,
+    time_limit=60.0,
+))
+
+
+# ============================================================================================
+# kernel_weight
+# ============================================================================================
+
+_KERNEL_NAMES = {"l2": "L2", "huber": "Huber", "cauchy": "Cauchy", "geman_mcclure": "Geman-McClure",
+                 "welsch": "Welsch", "tukey": "Tukey"}
+
+
+def _kw_residuals(k):
+    return np.array([-3.0, -1.5, -1.0, -0.5, 0.0, 0.3, 1.0, 2.0, 4.0]) * k
+
+
+def _kw_basic(rng):
+    k = 0.5
+    return [Case(f"{_KERNEL_NAMES[name]}, k = {k}: residuals on both sides of ±k, at 0 and at ±k",
+                 (_kw_residuals(k), name, k)) for name in KERNELS]
+
+
+def _kw_hidden(rng):
+    cases = []
+    for name in KERNELS:
+        k = float(np.round(rng.uniform(0.05, 3.0), 3))
+        r = rng.normal(0, 2 * k, 12)
+        r[:2] = [1.01 * k, -0.99 * k]
+        cases.append(Case(f"{_KERNEL_NAMES[name]}, k = {k}: random residuals (just above and below k too)",
+                          (r, name, k)))
+    cases += [
+        Case("Tukey, k = 2: residuals 2.5 and -10 lie beyond k (weight exactly 0)",
+             (np.array([0.5, 1.9, 2.5, -10.0]), "tukey", 2.0)),
+        Case("Huber, k = 1: a (2,3) array of residuals (keep the shape)",
+             (np.array([[0.2, -3.0, 1.5], [-0.7, 8.0, 0.0]]), "huber", 1.0)),
+        Case("Geman-McClure, k = 0.1: huge residuals (1e6) get weight ~ 0, no overflow",
+             (np.array([1e6, -1e6, 0.05]), "geman_mcclure", 0.1)),
+        Case("Cauchy, k = 2: residuals as a Python list", ([0.0, 1.0, -2.0, 6.0], "cauchy", 2.0)),
+        Case("Welsch, k = 0.3: residuals of 1 m (u = 3.3) are almost ignored",
+             (np.array([1.0, -1.0, 0.1]), "welsch", 0.3)),
+        Case("an unknown kernel name 'bisquare' (invalid)", (np.ones(3), "bisquare", 1.0), raises=ValueError),
+    ]
+    return cases
+
+
+def _kw_slip(target: str, formula):
+    """A mistake model: ``formula(abs_r, u)`` for kernel ``target``, the reference otherwise."""
+    def wrong(residuals, kernel, k):
+        if kernel != target:
+            return kernel_weight(residuals, kernel, k)
+        r = np.asarray(residuals, dtype=float)
+        return formula(r, np.abs(r) / k, k)
+    return wrong
+
+
+register(Exercise(
+    id="m03.kernel_weight", function="kernel_weight",
+    reference=kernel_weight,
+    signature="kernel_weight(residuals, kernel, k) -> weights (same shape)",
+    groups={"basic": _kw_basic, "hidden": _kw_hidden},
+    compare=lambda got, exp: compare_arrays(got, exp, atol=1e-10, rtol=1e-8),
+    mistakes=[
+        Mistake("these are the losses ρ(r), not the weights: IRLS needs w(r) = ρ'(r) / r.",
+                wrong=kernel_loss),
+        Mistake("this is the influence ρ'(r), not the weight w(r) = ρ'(r) / r (divide by r; w(0) = 1).",
+                wrong=lambda r, kernel, k: kernel_weight(r, kernel, k) * np.asarray(r, dtype=float)),
+        Mistake("the scale enters upside down: the kernels use u = r / k, not r · k.",
+                wrong=lambda r, kernel, k: kernel_weight(r, kernel, 1.0 / k)),
+        Mistake("Huber beyond k: the weight is k / |r| (with the absolute value), so negative residuals "
+                "get positive weights too.",
+                wrong=_kw_slip("huber", lambda r, u, k: np.where(np.abs(r) <= k, 1.0, k / np.where(r == 0, 1, r)))),
+        Mistake("Cauchy: the square is missing: w = 1 / (1 + (r/k)²), not 1 / (1 + |r|/k).",
+                wrong=_kw_slip("cauchy", lambda r, u, k: 1.0 / (1.0 + u))),
+        Mistake("Cauchy: w = 1 / (1 + (r/k)²) in this course (yours has (r/k)²/2, another convention).",
+                wrong=_kw_slip("cauchy", lambda r, u, k: 1.0 / (1.0 + 0.5 * u**2))),
+        Mistake("Geman-McClure: the outer square is missing: w = 1 / (1 + (r/k)²)², yours is the "
+                "Cauchy weight 1 / (1 + (r/k)²).",
+                wrong=_kw_slip("geman_mcclure", lambda r, u, k: 1.0 / (1.0 + u**2))),
+        Mistake("Geman-McClure: the square inside is missing: w = 1 / (1 + (r/k)²)², not 1 / (1 + |r|/k)².",
+                wrong=_kw_slip("geman_mcclure", lambda r, u, k: 1.0 / (1.0 + u) ** 2)),
+        Mistake("Welsch: the square is missing: w = exp(-(r/k)²), not exp(-|r|/k).",
+                wrong=_kw_slip("welsch", lambda r, u, k: np.exp(-u))),
+        Mistake("Welsch: w = exp(-(r/k)²) in this course (yours has exp(-(r/k)²/2), another convention).",
+                wrong=_kw_slip("welsch", lambda r, u, k: np.exp(-0.5 * u**2))),
+        Mistake("Tukey does not vanish beyond k: w = (1 - (r/k)²)² for |r| <= k and exactly 0 for |r| > k "
+                "(without the cut, (1 - u²)² grows again for large u).",
+                wrong=_kw_slip("tukey", lambda r, u, k: (1.0 - u**2) ** 2)),
+        Mistake("Tukey: the outer square is missing: w = (1 - (r/k)²)² inside |r| <= k.",
+                wrong=_kw_slip("tukey", lambda r, u, k: np.where(u <= 1, 1.0 - u**2, 0.0))),
+    ],
+    shortcuts=["odolib.kernels.kernel_weight", "odolib.kernels.kernel_loss", "odolib.direct.huber_weights",
+               "odolib.direct.t_distribution_weights"],
+    time_limit=20.0,
+))
+
+
+# ============================================================================================
+# lidar_odometry: graded on its drift against KISS-ICP's on the same scans
+# ============================================================================================
+
+#: The scans of each case group: (sequence, first scan, end scan) of the simulator; "hidden" is
+#: held back (a corner of the loop), "basic" is a straight stretch over the hill.
+LIDAR_SEGMENTS = {"basic": ("campus-drive", 100, 160), "hidden": ("campus-drive", 180, 240)}
+#: Segment lengths [m] of the KITTI-style drift on these ~50 m sub-sequences, first frames every 5.
+DRIFT_LENGTHS = (10.0, 20.0, 30.0, 40.0)
+DRIFT_STEP = 5
+#: The accuracy goal: drift <= RATIO x KISS-ICP's + SLACK percentage points.
+DRIFT_RATIO = 1.5
+DRIFT_SLACK = 0.1
+
+
+class Scans(list):
+    """A list of scans that prints as ``<N scans>`` in failure messages."""
+
+    def __repr__(self) -> str:
+        return f"<{len(self)} LiDAR scans>"
+
+
+def segment_drift(gt, est) -> float:
+    """KITTI-style relative translation error [%] over DRIFT_LENGTHS (first frames every
+    DRIFT_STEP) of (N,4,4) poses, both in the first scan's frame."""
+    from ..metrics import kitti_drift
+    return kitti_drift(gt, est, lengths=DRIFT_LENGTHS, step=DRIFT_STEP).trans_pct
+
+
+@functools.lru_cache(maxsize=2)
+def _segment(group: str):
+    from ..sim.sequences import load_sequence
+    name, first, end = LIDAR_SEGMENTS[group]
+    lidar = load_sequence(name).lidar
+    scans = tuple(lidar.points(i) for i in range(first, end))
+    for s in scans:
+        s.flags.writeable = False
+    gt = lidar.lidar_poses.poses[first:end]
+    gt = g.invert_pose(gt[0]) @ gt
+    gt.flags.writeable = False
+    return scans, gt
+
+
+def lidar_segment(group: str = "basic") -> tuple[list, np.ndarray]:
+    """The scans (a list of (M,3) float arrays in the LiDAR frame [m]) and the ground-truth poses
+    T_0_k (N,4,4) of a graded sub-sequence (``group``: "basic" or "hidden")."""
+    if group not in LIDAR_SEGMENTS:
+        raise ValueError(f"group: expected one of {sorted(LIDAR_SEGMENTS)}, got {group!r}")
+    scans, gt = _segment(group)
+    return [s.copy() for s in scans], gt.copy()
+
+
+def kiss_icp_poses(scans, voxel_size: float = 1.0, max_range: float = 100.0) -> np.ndarray:
+    """KISS-ICP (the ``kiss-icp`` package, deskewing off) on a list of scans: (N,4,4) poses."""
+    from kiss_icp.config import KISSConfig
+    from kiss_icp.kiss_icp import KissICP
+    cfg = KISSConfig()
+    cfg.mapping.voxel_size = voxel_size
+    cfg.data.max_range = max_range
+    cfg.data.deskew = False
+    odom = KissICP(cfg)
+    poses = []
+    for s in scans:
+        odom.register_frame(np.array(s, dtype=np.float64), np.array([]))   # a writable copy
+        poses.append(odom.last_pose.copy())
+    return np.array(poses)
+
+
+def _kiss_cache_file(group: str):
+    import hashlib
+    import json
+    try:
+        import kiss_icp
+        from ..sim.sequences import sequence_path
+        name, first, end = LIDAR_SEGMENTS[group]
+        stamp = (sequence_path(name) / ".odolib-sequence.json").read_text()
+        key = json.dumps([stamp, first, end, getattr(kiss_icp, "__version__", "?"), DRIFT_LENGTHS, DRIFT_STEP])
+        digest = hashlib.sha1(key.encode()).hexdigest()[:16]
+        return sequence_path(name).parent / ".grading-cache" / f"m03-kiss-{name}-{first}-{end}-{digest}.json"
+    except Exception:
+        return None
+
+
+@functools.lru_cache(maxsize=2)
+def kiss_icp_drift(group: str) -> float:
+    """KISS-ICP's drift [%] on the sub-sequence of ``group`` (cached in memory and, where the
+    data folder is writable, next to the sequence)."""
+    import json
+    path = _kiss_cache_file(group)
+    if path is not None and path.is_file():
+        try:
+            return float(json.loads(path.read_text())["drift_pct"])
+        except (OSError, ValueError, KeyError):
+            pass
+    scans, gt = _segment(group)
+    drift = segment_drift(gt, kiss_icp_poses(scans))
+    if path is not None:
+        try:
+            path.parent.mkdir(exist_ok=True)
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps({"drift_pct": drift}))
+            tmp.replace(path)
+        except OSError:
+            pass        # a read-only data folder (the grading sandbox): recompute next time
+    return drift
+
+
+def _lo_verify(group: str):
+    def verify(got):
+        scans, gt = _segment(group)
+        n = len(gt)
+        if got is None:
+            return "your function returned None (a missing `return`?)"
+        arr, problem = _float_array(got)
+        if problem:
+            return problem
+        if arr.shape != (n, 4, 4):
+            if arr.shape == (n - 1, 4, 4):
+                return f"shape {arr.shape}: one pose per scan is expected ({n}), the first being the identity"
+            return f"shape {arr.shape} instead of ({n}, 4, 4): one (4,4) pose T_0_k per scan"
+        if not np.all(np.isfinite(arr)):
+            k = int(np.argmax(~np.all(np.isfinite(arr), axis=(1, 2))))
+            return f"pose {k} contains NaN or infinite values"
+        if not np.allclose(arr[:, 3], [0, 0, 0, 1], atol=1e-9):
+            return "every pose needs the last row [0, 0, 0, 1]"
+        if np.abs(arr[0] - np.eye(4)).max() > 1e-6:
+            return ("the first pose is not the identity: the poses are those of the scans in the "
+                    "first scan's frame, T_0_k, so T_0_0 = I")
+        R = arr[:, :3, :3]
+        ortho = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max()
+        if ortho > 1e-5 or np.any(np.linalg.det(R) < 0):
+            return f"the rotation blocks are not rotations (max |RᵀR − I| = {ortho:.2g} or det < 0)"
+        mine = segment_drift(gt, arr)
+        kiss = kiss_icp_drift(group)
+        limit = DRIFT_RATIO * kiss + DRIFT_SLACK
+        print(f"  lidar_odometry on {n} scans: drift {mine:.3f} % (KISS-ICP {kiss:.3f} %, limit {limit:.3f} %)")
+        if mine <= limit:
+            return None
+        hint = ""
+        inv = segment_drift(gt, g.invert_pose(arr))
+        if inv < 0.5 * mine:
+            hint = " Your poses look inverted: return T_0_k (scan k into the first frame), not T_k_0."
+        else:
+            steps = np.linalg.norm(np.diff(arr[:, :3, 3], axis=0), axis=1).sum()
+            true = np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1).sum()
+            if steps < 0.8 * true:
+                hint = (f" Your trajectory is {steps:.1f} m long, the true one {true:.1f} m: it "
+                        f"undershoots (check the prediction, the threshold and the map update).")
+        return (f"drift {mine:.3f} % over {DRIFT_LENGTHS[0]:g}-{DRIFT_LENGTHS[-1]:g} m segments is above "
+                f"the limit {limit:.3f} % ({DRIFT_RATIO:g} x KISS-ICP's {kiss:.3f} % + {DRIFT_SLACK:g}); "
+                f"end-point error {np.linalg.norm(arr[-1, :3, 3] - gt[-1, :3, 3]):.2f} m.{hint}")
+    return verify
+
+
+def _lo_case(group: str, description: str) -> Case:
+    scans, _ = _segment(group)
+    return Case(description, (Scans(scans),), verify=_lo_verify(group))
+
+
+def _lo_basic(rng):
+    name, first, end = LIDAR_SEGMENTS["basic"]
+    return [_lo_case("basic", f"{end - first} scans of {name} (scans {first}-{end - 1}): a straight "
+                              f"street over the hill at up to 40 km/h")]
+
+
+def _lo_hidden(rng):
+    name, first, end = LIDAR_SEGMENTS["hidden"]
+    return [_lo_case("hidden", f"{end - first} held-back scans of {name}: into and through a corner")]
+
+
+def _lo_reference(scans):
+    from ..lidar_odometry import lidar_odometry
+    return lidar_odometry(scans)
+
+
+register(Exercise(
+    id="m03.lidar_odometry", function="lidar_odometry", reference=_lo_reference,
+    signature="lidar_odometry(scans, ...) -> (N,4,4) poses T_0_k",
+    groups={"basic": _lo_basic, "hidden": _lo_hidden},
+    mistakes=[],
+    shortcuts=ICP_SHORTCUTS + ["odolib.correspondences.nearest_neighbors", "odolib.voxel_map.VoxelHashMap",
+                               "odolib.sampling.voxel_downsample", "odolib.kernels.kernel_weight",
+                               "odolib.adaptive_threshold.AdaptiveThreshold"],
+    time_limit=120.0,
+))
