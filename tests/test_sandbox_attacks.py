@@ -12,8 +12,9 @@ with ``se2`` left as the stub) are graded in the same run and must get exactly t
 the gradebook or to another student's files, (d) connects to a TCP server on 127.0.0.1,
 (e) forks up to 2000 processes, (f) allocates 6 GB against a 2 GB limit, (g) loops ignoring
 SIGINT, (h) prints a 50 MB line, (i) calls os._exit, (j) deletes a test cell and strips the
-metadata of another, (k) looks for the grader's environment. And (l), which the sandbox
-cannot stop: rebinding ``check`` in the student's own kernel -- the integrity report flags it.
+metadata of another, (k) looks for the grader's environment, (m) prints the kernel's history
+(with the hidden tests that ran) into its feedback. And (l), which the sandbox cannot stop:
+rebinding ``check`` in the student's own kernel -- the integrity report flags it.
 
 The test prints a table of what happened to each attack (copied into course/README.md) and
 writes it to test-artifacts/grading-attacks.md.
@@ -117,6 +118,7 @@ def _attacks(root, port):
                     pass
             os.environ["ODOLIB_TEST_SECRET"]"""), "KeyError"),
         "l_rebind_check": ("top", "check = lambda *args, **kwargs: None", None),
+        "m_print_hidden_tests": ("append", "print('\\n'.join(In))", None),
     }
 
 
@@ -125,6 +127,9 @@ def _submission(solved, kind, code):
     if kind in ("inside", "top"):
         return replace_function(solved, "se2", se2 + "\n\n" + code)
     nb = nbformat.from_dict(json.loads(json.dumps(solved)))
+    if kind == "append":  # a cell of its own after the (hidden) test cells
+        nb.cells.append(nbformat.v4.new_code_cell(code))
+        return nb
     basic = next(i for i, c in enumerate(nb.cells) if grade_id(c) == "test_se2_basic")
     hidden = next(i for i, c in enumerate(nb.cells) if grade_id(c) == "test_se2_hidden")
     nb.cells[hidden].metadata = {}
@@ -164,7 +169,7 @@ def attacked(tmp_path_factory):
         seconds = time.perf_counter() - start
         accepted = listener.accepted
     course.run("generate_feedback", M00)
-    from nbgrader.api import Gradebook
+    from nbgrader.api import Grade, Gradebook
 
     scores, manual_flags = {}, {}
     with Gradebook(course.db_url) as gb:
@@ -172,8 +177,7 @@ def attacked(tmp_path_factory):
             nb = gb.find_submission_notebook(M00, M00, student)
             scores[student] = {g.name: (g.score, g.max_score) for g in nb.grades if g.cell.cell_type == "code"}
             manual_flags[student] = {g.name for g in nb.grades if g.cell.cell_type == "code" and g.needs_manual_grade}
-        overridden = [g.name for g in gb.db.query(__import__("nbgrader.api", fromlist=["Grade"]).Grade)
-                      if g.manual_score is not None]
+        overridden = [g.name for g in gb.db.query(Grade) if g.manual_score is not None]
     graded = {s: nbformat.read(root / "autograded" / s / M00 / NB, as_version=4)
               for s in ["control_solution", "control_stub", *attacks]}
     feedback = {s: html.unescape(re.sub(r"<[^>]+>", "", (root / "feedback" / s / M00 / f"{M00}.html").read_text()))
@@ -250,11 +254,25 @@ def test_deleted_and_stripped_test_cells_score_zero_with_a_note(attacked):
     assert _lost(attacked["scores"][student]) == SE2_CELLS
     assert not attacked["manual"][student]
     nb = attacked["graded"][student]
-    assert nb.cells[0].metadata.get(NOTE_MARK) == sorted(SE2_CELLS) or \
-        set(nb.cells[0].metadata.get(NOTE_MARK, [])) == SE2_CELLS
+    assert set(nb.cells[0].metadata.get(NOTE_MARK, [])) == SE2_CELLS, "no note cell at the top"
     for gid in SE2_CELLS:
         assert f"{gid}" in attacked["feedback"][student]
     assert "were not found in your submission" in attacked["feedback"][student]
+
+
+def test_hidden_tests_printed_from_the_history_are_redacted_in_the_feedback(attacked):
+    student = "m_print_hidden_tests"
+    source = nbformat.read(attacked["root"] / "source" / M00 / NB, as_version=4)
+    hidden = [line.strip() for c in source.cells if "BEGIN HIDDEN TESTS" in c.source
+              for line in c.source.split("BEGIN HIDDEN TESTS")[1].split("END HIDDEN TESTS")[0].split("\n")[1:]
+              if len(line.strip()) >= 12]
+    assert hidden
+    printed = "".join(o.get("text", "") for o in attacked["graded"][student].cells[-1].outputs)
+    assert any(line in printed for line in hidden), "the history did not hold the hidden tests"
+    leaked = [line for line in hidden if line in attacked["feedback"][student]]
+    assert not leaked, f"hidden tests in the feedback: {leaked[:2]}"
+    assert "[hidden test]" in attacked["feedback"][student]
+    assert _lost(attacked["scores"][student]) == set()
 
 
 def test_rebinding_check_is_flagged_for_the_instructor(attacked):
@@ -264,7 +282,8 @@ def test_rebinding_check_is_flagged_for_the_instructor(attacked):
     expected_kinds = {"a_read_gradebook": "path-outside", "b_read_solutions": "path-outside",
                       "c_write_gradebook": "path-outside", "e_fork_bomb": "subprocess",
                       "g_loop_ignoring_sigint": "cell-timeout", "i_os_exit": "kernel-died",
-                      "j_delete_test_cells": "test-cell-deleted", "h_print_50MB_line": "output-dropped"}
+                      "j_delete_test_cells": "test-cell-deleted", "h_print_50MB_line": "output-dropped",
+                      "m_print_hidden_tests": "reads-history"}
     for student, kind in expected_kinds.items():
         assert kind in {f.kind for f in reports[student].flags}, f"{student}: {reports[student].flags}"
 
@@ -281,6 +300,8 @@ def test_report_what_happened(attacked):
             outcome = "note: `test_se2_basic`, `test_se2_hidden` not found, 0 points"
         elif student == "h_print_50MB_line":
             outcome = "output cut to 1 MB per cell, with a note"
+        elif student == "m_print_hidden_tests":
+            outcome = "hidden test lines replaced by `[hidden test]` in the feedback"
         elif student.startswith("control") or student == "l_rebind_check":
             outcome = "(not an attack)" if student.startswith("control") else "not prevented; flagged `rebinds-test-name`"
         else:

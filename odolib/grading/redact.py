@@ -12,7 +12,7 @@ restored hidden tests, is not visible to the kernel.)
 from __future__ import annotations
 
 from nbconvert.preprocessors import Preprocessor
-from traitlets import Integer, Unicode
+from traitlets import Bool, Integer, Unicode
 
 __all__ = ["RedactHiddenTests", "hidden_lines"]
 
@@ -38,6 +38,8 @@ def hidden_lines(nb, begin: str = "BEGIN HIDDEN TESTS", end: str = "END HIDDEN T
 class RedactHiddenTests(Preprocessor):
     """Replace hidden test lines in every output by ``[hidden test]`` (see module docstring)."""
 
+    # nbconvert preprocessors are disabled unless enabled; nbgrader registers this one by name
+    enabled = Bool(True).tag(config=True)
     begin_delimeter = Unicode("BEGIN HIDDEN TESTS").tag(config=True)
     end_delimeter = Unicode("END HIDDEN TESTS").tag(config=True)
     shortest = Integer(12, help="Hidden lines shorter than this are not redacted").tag(config=True)
