@@ -1,0 +1,852 @@
+"""Exercises of module m05_fusion: the Kalman filter's predict and update, the unicycle motion
+model and its Jacobians, the Madgwick IMU update, the NIS, and an EKF fusing wheels, gyro and
+GNSS.
+
+* ``m05.kf_predict``, ``m05.kf_update`` -- ``odolib.filters`` (Joseph form, symmetric P);
+* ``m05.unicycle_model``, ``m05.unicycle_jacobian`` -- ``odolib.motion_models`` (exact arc,
+  ω → 0 handled);
+* ``m05.madgwick_update`` -- ``odolib.madgwick`` (Madgwick 2011, IMU variant; the same as
+  ``ahrs.filters.Madgwick.updateIMU``);
+* ``m05.nis`` -- ``odolib.consistency``;
+* ``m05.ekf_fusion`` -- ``odolib.fusion`` on held-back simulated drives
+  (``odolib.fusion_runs.simulate_drive``): graded on its accuracy against the ground truth
+  (bounds from the reference with a margin) and on its consistency (the Monte Carlo NEES inside
+  its χ² band), never against the reference's numbers themselves.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from .. import consistency, filters, fusion, madgwick, motion_models
+from ..fusion_runs import simulate_drive
+from ..geometry import quat_multiply, wrap_angle
+from .compare import compare_arrays, compare_scalar, compare_tuple, describe
+from .core import Case, Exercise, Mistake, register
+
+PI = np.pi
+
+KF_SHORTCUTS = [
+    "odolib.filters.kf_predict", "odolib.filters.kf_update", "odolib.filters.ekf_update",
+    "odolib.filters.ekf_predict", "odolib.filters.update_core", "odolib.filters.joseph_update",
+    "filterpy.kalman.predict", "filterpy.kalman.update", "filterpy.kalman.KalmanFilter",
+    "filterpy.kalman.ExtendedKalmanFilter", "filterpy.kalman.kalman_filter.predict",
+    "filterpy.kalman.kalman_filter.update",
+]
+MOTION_SHORTCUTS = [
+    "odolib.motion_models.unicycle_model", "odolib.motion_models.unicycle_jacobian",
+    "odolib.proprioceptive.wheel_odometry", "odolib.filters.numerical_jacobian",
+    "odolib.filters.check_jacobian",
+]
+MADGWICK_SHORTCUTS = [
+    "odolib.madgwick.madgwick_update", "odolib.madgwick.madgwick_update_marg",
+    "odolib.madgwick.madgwick_filter", "ahrs.filters.Madgwick", "ahrs.filters.madgwick.Madgwick",
+    "ahrs.filters.Mahony", "ahrs.filters.EKF",
+]
+NIS_SHORTCUTS = [
+    "odolib.consistency.nis", "odolib.consistency.nees", "odolib.consistency.gate",
+    "scipy.spatial.distance.mahalanobis",
+]
+FUSION_SHORTCUTS = [
+    "odolib.fusion.ekf_fusion", "odolib.fusion.run_filter", "odolib.fusion.PlanarEKF",
+    "filterpy.kalman.KalmanFilter", "filterpy.kalman.ExtendedKalmanFilter",
+    "filterpy.kalman.UnscentedKalmanFilter",
+]
+
+
+def _compare_xp(got, exp, atol: float = 1e-9, rtol: float = 1e-7) -> str | None:
+    return compare_tuple(got, exp, [lambda a, b: compare_arrays(a, b, atol, rtol),
+                                    lambda a, b: compare_arrays(a, b, atol, rtol)], ["x", "P"])
+
+
+def _spd(rng, n, scale=1.0):
+    A = rng.normal(size=(n, n))
+    return scale * (A @ A.T + 0.2 * n * np.eye(n))
+
+
+# ================================================================================ kf_predict
+
+def _cv_model(dt):
+    """Constant-velocity model in 1-D: state [position, velocity]."""
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    q = 0.5
+    Q = q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+    return F, Q
+
+
+def _kfp_basic(rng):
+    F, Q = _cv_model(0.5)
+    return [
+        Case("1-D random walk: x = [2], P = [[1]], F = [[1]], Q = [[0.25]]: the variance grows by Q",
+             (np.array([2.0]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.25]]))),
+        Case("constant-velocity model [position, velocity], dt = 0.5 s: the position variance grows "
+             "with the velocity's (F P Fᵀ couples them)", (np.array([1.0, 2.0]), np.diag([0.1, 0.4]), F, Q)),
+        Case("a random 4-state model", (rng.normal(size=4), _spd(rng, 4), rng.normal(size=(4, 4)), _spd(rng, 4, 0.1))),
+    ]
+
+
+def _kfp_hidden(rng):
+    th = 0.3
+    Frot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    F, Q = _cv_model(0.1)
+    return [
+        Case("a rotation as F (F ≠ Fᵀ): P must become F P Fᵀ, not Fᵀ P F",
+             (np.array([1.0, 0.0]), np.diag([4.0, 0.25]), Frot, 0.01 * np.eye(2))),
+        Case("no process noise (Q = 0): the prediction only moves P by F",
+             (np.array([0.5, -1.0]), np.diag([0.3, 0.2]), F, np.zeros((2, 2)))),
+        Case("correlated prior covariance, constant velocity, dt = 0.1 s",
+             (np.array([3.0, 1.0]), np.array([[0.5, 0.2], [0.2, 0.3]]), F, Q)),
+        Case("a random 6-state model", (rng.normal(size=6), _spd(rng, 6), rng.normal(size=(6, 6)), _spd(rng, 6, 0.05))),
+        Case("the inputs as Python lists", ([1.0, 2.0], [[1.0, 0.1], [0.1, 2.0]], [[1.0, 1.0], [0.0, 1.0]],
+                                            [[0.1, 0.0], [0.0, 0.1]])),
+        Case("invalid: F is (3,3) for a 2-state x", (np.zeros(2), np.eye(2), np.eye(3), np.eye(2)), raises=ValueError),
+    ]
+
+
+def _np(a):
+    return np.asarray(a, dtype=float)
+
+
+register(Exercise(
+    id="m05.kf_predict", function="kf_predict", reference=filters.kf_predict,
+    signature="kf_predict(x, P, F, Q) -> (x, P)",
+    groups={"basic": _kfp_basic, "hidden": _kfp_hidden},
+    compare=_compare_xp,
+    mistakes=[
+        Mistake("the process noise is missing: P⁻ = F P Fᵀ + Q (without Q the filter grows over-confident "
+                "and stops listening to measurements).",
+                wrong=lambda x, P, F, Q: (_np(F) @ _np(x), _np(F) @ _np(P) @ _np(F).T)),
+        Mistake("P⁻ = F P is not a covariance (not even symmetric); propagate both sides: P⁻ = F P Fᵀ + Q.",
+                wrong=lambda x, P, F, Q: (_np(F) @ _np(x), _np(F) @ _np(P) + _np(Q))),
+        Mistake("the transpose is on the wrong side: P⁻ = F P Fᵀ + Q, not Fᵀ P F + Q.",
+                wrong=lambda x, P, F, Q: (_np(F) @ _np(x), _np(F).T @ _np(P) @ _np(F) + _np(Q))),
+        Mistake("Q was added before propagating (F (P + Q) Fᵀ); Q is the noise of this step: add it after, "
+                "F P Fᵀ + Q.",
+                wrong=lambda x, P, F, Q: (_np(F) @ _np(x), _np(F) @ (_np(P) + _np(Q)) @ _np(F).T)),
+        Mistake("the state was not propagated: x⁻ = F x.",
+                wrong=lambda x, P, F, Q: (_np(x), _np(F) @ _np(P) @ _np(F).T + _np(Q))),
+    ],
+    shortcuts=KF_SHORTCUTS,
+    time_limit=10.0,
+))
+
+
+# ================================================================================= kf_update
+
+def _compare_update(got, exp) -> str | None:
+    """x and P close to the reference, P exactly symmetric and positive semi-definite."""
+    problem = compare_tuple(got, exp, [lambda a, b: compare_arrays(a, b, 1e-9, 1e-7),
+                                       lambda a, b: compare_arrays(a, b, 1e-12, 1e-6)], ["x", "P"])
+    if problem is not None:
+        return problem
+    P = np.asarray(got[1], dtype=float)
+    if not np.array_equal(P, P.T):
+        return (f"P is not exactly symmetric (max |P − Pᵀ| = {np.abs(P - P.T).max():.2g}): rounding makes "
+                f"the products slightly asymmetric; return ½(P + Pᵀ)")
+    return None
+
+
+def _compare_update_precise(got, exp) -> str | None:
+    """The ill-conditioned case: every entry of P within 0.1 % of its own value."""
+    problem = compare_tuple(got, exp, [lambda a, b: compare_arrays(a, b, 1e-9, 1e-7),
+                                       lambda a, b: compare_arrays(a, b, 1e-30, 1e-3)], ["x", "P"])
+    return problem if problem is not None else _compare_update(got, exp)
+
+
+def _asymmetric(got, exp, case) -> bool:
+    try:
+        P = np.asarray(got[1], dtype=float)
+        return P.ndim == 2 and P.shape[0] == P.shape[1] and not np.array_equal(P, P.T)
+    except (TypeError, ValueError, IndexError):
+        return False
+
+
+def _short_form(x, P, z, H, R):
+    x, P, z, H, R = map(_np, (x, P, z, H, R))
+    H = H.reshape(-1, x.size)
+    z = z.reshape(-1)
+    S = H @ P @ H.T + R.reshape(len(z), len(z))
+    K = P @ H.T @ np.linalg.inv(S)
+    return x + K @ (z - H @ x), (np.eye(x.size) - K @ H) @ P
+
+
+def _update_variant(x, P, z, H, R, use_R=True, subtract=True, invert=True, update_P=True):
+    x, P, z, H, R = map(_np, (x, P, z, H, R))
+    H = H.reshape(-1, x.size)
+    z = z.reshape(-1)
+    R = R.reshape(len(z), len(z))
+    S = H @ P @ H.T + (R if use_R else 0.0)
+    K = P @ H.T @ (np.linalg.inv(S) if invert else S)
+    y = z - H @ x if subtract else z
+    A = np.eye(x.size) - K @ H
+    P_new = A @ P @ A.T + K @ R @ K.T if update_P else P
+    return x + K @ y, 0.5 * (P_new + P_new.T)
+
+
+def _kfu_basic(rng):
+    A = rng.normal(size=(4, 4))
+    return [
+        Case("1-D: x = [0], P = [[4]], a measurement z = [1] with R = [[1]]: the gain is 4/5",
+             (np.array([0.0]), np.array([[4.0]]), np.array([1.0]), np.array([[1.0]]), np.array([[1.0]]))),
+        Case("[position, velocity] with a position measurement (H = [[1, 0]]): the velocity is corrected "
+             "through the correlation in P",
+             (np.array([1.0, 0.5]), np.array([[2.0, 0.8], [0.8, 1.0]]), np.array([1.7]),
+              np.array([[1.0, 0.0]]), np.array([[0.5]]))),
+        Case("a 4-state filter, a 2-D measurement of a random linear combination",
+             (rng.normal(size=4), A @ A.T + np.eye(4), rng.normal(size=2), rng.normal(size=(2, 4)),
+              np.diag([0.3, 0.6]))),
+    ]
+
+
+def _kfu_hidden(rng):
+    B = rng.normal(size=(3, 3))
+    P3 = B @ B.T + 0.5 * np.eye(3)
+    return [
+        Case("a very uncertain state (variance 1e8) measured very precisely (R = 1e-6): the short form "
+             "(I − KH)P loses digits here, the Joseph form does not",
+             (np.zeros(2), np.array([[1e8, 5e3], [5e3, 1.0]]), np.array([3.0]), np.array([[1.0, 0.0]]),
+              np.array([[1e-6]])), compare=_compare_update_precise),
+        Case("a 3-D measurement of a 3-state filter with correlated noise R",
+             (rng.normal(size=3), P3, rng.normal(size=3), np.eye(3) + 0.1 * rng.normal(size=(3, 3)),
+              np.array([[0.5, 0.1, 0.0], [0.1, 0.4, 0.05], [0.0, 0.05, 0.3]]))),
+        Case("GNSS-like: a planar pose [x, y, θ] measured in x and y only",
+             (np.array([10.0, 5.0, 0.3]), np.diag([4.0, 4.0, 0.01]), np.array([11.0, 4.0]),
+              np.array([[1.0, 0, 0], [0, 1.0, 0]]), 2.25 * np.eye(2))),
+        Case("a measurement that agrees with the prediction (z = H x): x stays, P still shrinks",
+             (np.array([1.0, 2.0]), np.diag([1.0, 1.0]), np.array([3.0]), np.array([[1.0, 1.0]]),
+              np.array([[0.2]]))),
+        Case("the inputs as Python lists", ([0.0, 1.0], [[1.0, 0.0], [0.0, 1.0]], [0.5], [[1.0, 0.0]], [[0.1]])),
+        Case("invalid: H has 3 columns for a 2-state x",
+             (np.zeros(2), np.eye(2), np.zeros(1), np.ones((1, 3)), np.eye(1)), raises=ValueError),
+    ]
+
+
+register(Exercise(
+    id="m05.kf_update", function="kf_update", reference=filters.kf_update,
+    signature="kf_update(x, P, z, H, R) -> (x, P)",
+    groups={"basic": _kfu_basic, "hidden": _kfu_hidden},
+    compare=_compare_update,
+    mistakes=[
+        Mistake("R is missing from the innovation covariance: S = H P Hᵀ + R (the measurement's own noise); "
+                "without it the filter believes every measurement is exact.",
+                wrong=lambda x, P, z, H, R: _update_variant(x, P, z, H, R, use_R=False)),
+        Mistake("the innovation must be y = z − H x (the measurement minus its prediction); you used z itself.",
+                wrong=lambda x, P, z, H, R: _update_variant(x, P, z, H, R, subtract=False)),
+        Mistake("the gain needs S⁻¹: K = P Hᵀ S⁻¹ (you multiplied by S).",
+                wrong=lambda x, P, z, H, R: _update_variant(x, P, z, H, R, invert=False)),
+        Mistake("P was not updated: a measurement must shrink the covariance, P⁺ = (I − KH) P (I − KH)ᵀ + K R Kᵀ.",
+                wrong=lambda x, P, z, H, R: _update_variant(x, P, z, H, R, update_P=False)),
+        Mistake("the short form P⁺ = (I − KH) P (or P − K S Kᵀ) loses its digits when a precise measurement "
+                "meets a large P; the Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ does not.",
+                wrong=lambda x, P, z, H, R: (lambda xp: (xp[0], 0.5 * (xp[1] + xp[1].T)))(_short_form(x, P, z, H, R))),
+        Mistake("P⁺ is not exactly symmetric: rounding in the matrix products leaves tiny asymmetries that grow "
+                "over thousands of steps; return ½(P + Pᵀ).", detect=_asymmetric),
+    ],
+    shortcuts=KF_SHORTCUTS,
+    time_limit=10.0,
+))
+
+
+# ============================================================================ unicycle_model
+
+def _compare_state(got, exp) -> str | None:
+    """[x, y, θ]: positions to 1e-9 m, the heading modulo 2π."""
+    if got is None:
+        return "your function returned None (a missing `return`?)"
+    try:
+        g = np.asarray(got, dtype=float)
+    except (TypeError, ValueError):
+        return f"your result is {type(got).__name__}, not an array of numbers"
+    e = np.asarray(exp, dtype=float)
+    if g.shape != e.shape:
+        return f"shape {g.shape} instead of {e.shape}: return the state [x, y, θ]"
+    if not np.all(np.isfinite(g)):
+        return "the state contains NaN or inf (a division by ω = 0?)"
+    dxy = np.abs(g[:2] - e[:2]).max()
+    dth = abs((g[2] - e[2] + PI) % (2 * PI) - PI)
+    if dxy <= 1e-9 + 1e-9 * np.abs(e[:2]).max() and dth <= 1e-9:
+        return None
+    return (f"got [x, y, θ] = {np.array2string(g, precision=9)}, expected {np.array2string(e, precision=9)} "
+            f"(position off by {dxy:.3g} m, heading by {dth:.3g} rad, compared modulo 2π)")
+
+
+def _uni_euler(x, u, dt):
+    x, u = _np(x), _np(u)
+    return np.array([x[0] + u[0] * dt * np.cos(x[2]), x[1] + u[0] * dt * np.sin(x[2]), x[2] + u[1] * dt])
+
+
+def _uni_midpoint(x, u, dt):
+    x, u = _np(x), _np(u)
+    ph = x[2] + u[1] * dt / 2
+    return np.array([x[0] + u[0] * dt * np.cos(ph), x[1] + u[0] * dt * np.sin(ph), x[2] + u[1] * dt])
+
+
+def _uni_arc(x, u, dt, ysign=-1.0):
+    """The arc formula with a division by ω (and its y sign selectable); the straight line only
+    for ω == 0 exactly."""
+    x, u = _np(x), _np(u)
+    if u[1] == 0.0:
+        return _uni_euler(x, u, dt)
+    th2 = x[2] + u[1] * dt
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = u[0] / u[1]
+        return np.array([x[0] + r * (np.sin(th2) - np.sin(x[2])), x[1] + ysign * r * (np.cos(th2) - np.cos(x[2])), th2])
+
+
+def _nan_detect(got, exp, case) -> bool:
+    try:
+        g = np.asarray(got, dtype=float)
+        return bool(np.any(~np.isfinite(g))) and float(np.asarray(case.args[1], float)[1]) == 0.0
+    except (TypeError, ValueError, IndexError):
+        return False
+
+
+def _uni_basic(rng):
+    return [
+        Case("driving straight (ω = 0) at 2 m/s for 0.5 s along θ = 0.3 rad: no division by ω",
+             (np.array([1.0, 2.0, 0.3]), np.array([2.0, 0.0]), 0.5)),
+        Case("a quarter circle: v = 1 m/s, ω = π/2 rad/s for 1 s from the origin heading east: "
+             "ends at (2/π, 2/π) heading north", (np.zeros(3), np.array([1.0, PI / 2]), 1.0)),
+        Case("turning on the spot: v = 0, ω = 1 rad/s, dt = 0.2 s", (np.array([3.0, -1.0, 2.0]), np.array([0.0, 1.0]), 0.2)),
+        Case("a right turn while reversing: v = -1.5 m/s, ω = -0.8 rad/s, dt = 0.4 s",
+             (np.array([0.5, 0.5, -1.0]), np.array([-1.5, -0.8]), 0.4)),
+    ]
+
+
+def _uni_hidden(rng):
+    return [
+        Case("nearly straight: ω = 1e-12 rad/s (v/ω · (sin θ⁺ − sin θ) divides rounding noise by ω)",
+             (np.array([0.0, 0.0, 1.0]), np.array([10.0, 1e-12]), 1.0)),
+        Case("ω = 1e-7 rad/s at 20 m/s for 2 s (the arc formula still loses digits)",
+             (np.array([5.0, 5.0, -2.0]), np.array([20.0, 1e-7]), 2.0)),
+        Case("a full circle in one step: ω dt = 2π brings the vehicle back to its start",
+             (np.array([1.0, 1.0, 0.5]), np.array([3.0, 2 * PI]), 1.0)),
+        Case("a heading of 10 rad (not wrapped) and a long step", (np.array([0.0, 0.0, 10.0]), np.array([1.0, 0.5]), 3.0)),
+        Case("dt = 0: the state does not change", (np.array([1.0, 2.0, 3.0]), np.array([5.0, 1.0]), 0.0)),
+        Case("straight backwards (v < 0, ω = 0)", (np.array([0.0, 1.0, -0.5]), np.array([-2.0, 0.0]), 0.7)),
+        Case("a random state and input", (rng.normal(size=3) * [5, 5, 2], rng.normal(size=2) * [3, 1], 0.1)),
+        Case("the inputs as Python lists", ([0.0, 0.0, 0.0], [1.0, 0.2], 0.5)),
+        Case("invalid: x has two entries instead of [x, y, θ]", (np.zeros(2), np.array([1.0, 0.0]), 0.1), raises=ValueError),
+    ]
+
+
+register(Exercise(
+    id="m05.unicycle_model", function="unicycle_model", reference=motion_models.unicycle_model,
+    signature="unicycle_model(x, u, dt) -> (3,)",
+    groups={"basic": _uni_basic, "hidden": _uni_hidden},
+    compare=_compare_state,
+    mistakes=[
+        Mistake("this is the Euler step (a straight segment along the heading at the start of the step); the "
+                "exercise asks for the exact arc: chord 2 (v/ω) sin(ωΔt/2) along θ + ωΔt/2.", wrong=_uni_euler),
+        Mistake("you stepped v·Δt along the mid-step heading: the direction is right, but the chord of an arc "
+                "is shorter than the arc, v Δt sinc(ωΔt/2).", wrong=_uni_midpoint),
+        Mistake("the sign of the y update is flipped: y⁺ = y − (v/ω)(cos θ⁺ − cos θ).",
+                wrong=lambda x, u, dt: _uni_arc(x, u, dt, ysign=1.0)),
+        Mistake("the arc formula divides by ω: for ω = 0 (driving straight) it gives NaN. Use the straight "
+                "line there (or the chord form, which has no division).", detect=_nan_detect),
+        Mistake("the arc formula (v/ω)(sin θ⁺ − sin θ) loses its digits for tiny ω: switch to the straight "
+                "line below a threshold (e.g. |ω| < 1e-6 rad/s) or use the chord form v Δt sinc(ωΔt/2).",
+                wrong=lambda x, u, dt: _uni_arc(x, u, dt)),
+    ],
+    shortcuts=MOTION_SHORTCUTS,
+    time_limit=10.0,
+))
+
+
+# ========================================================================= unicycle_jacobian
+
+def _compare_jac(got, exp) -> str | None:
+    return compare_tuple(got, exp, [lambda a, b: compare_arrays(a, b, 1e-7, 1e-6),
+                                    lambda a, b: compare_arrays(a, b, 1e-7, 1e-6)], ["F_x", "F_u"])
+
+
+def _jac_euler(x, u, dt):
+    x, u = _np(x), _np(u)
+    v, th = u[0], x[2]
+    Fx = np.array([[1, 0, -v * dt * np.sin(th)], [0, 1, v * dt * np.cos(th)], [0, 0, 1.0]])
+    Fu = np.array([[dt * np.cos(th), 0.0], [dt * np.sin(th), 0.0], [0.0, dt]])
+    return Fx, Fu
+
+
+def _jac_no_domega(x, u, dt):
+    Fx, Fu = motion_models.unicycle_jacobian(x, u, dt)
+    Fu = Fu.copy()
+    Fu[:2, 1] = 0.0
+    return Fx, Fu
+
+
+def _jac_transposed(x, u, dt):
+    Fx, Fu = motion_models.unicycle_jacobian(x, u, dt)
+    return Fx.T, Fu
+
+
+def _jac_arc(x, u, dt):
+    """The Jacobian of the arc formula with divisions by ω, the limit only for ω == 0 exactly
+    (digits lost near ω = 0)."""
+    x, u = _np(x), _np(u)
+    if u[1] == 0.0:
+        return _jac_euler(x, u, dt)[0], motion_models.unicycle_jacobian(x, u, dt)[1]
+    v, w, th = u[0], u[1], x[2]
+    th2 = th + w * dt
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Fx = np.array([[1, 0, v / w * (np.cos(th2) - np.cos(th))], [0, 1, v / w * (np.sin(th2) - np.sin(th))],
+                       [0, 0, 1.0]])
+        Fu = np.array([[(np.sin(th2) - np.sin(th)) / w,
+                        -v / w**2 * (np.sin(th2) - np.sin(th)) + v / w * dt * np.cos(th2)],
+                       [-(np.cos(th2) - np.cos(th)) / w,
+                        v / w**2 * (np.cos(th2) - np.cos(th)) + v / w * dt * np.sin(th2)],
+                       [0.0, dt]])
+    return Fx, Fu
+
+
+def _jac_nan_detect(got, exp, case) -> bool:
+    try:
+        parts = [np.asarray(p, dtype=float) for p in got]
+        return any(np.any(~np.isfinite(p)) for p in parts) and float(np.asarray(case.args[1], float)[1]) == 0.0
+    except (TypeError, ValueError, IndexError):
+        return False
+
+
+def _fd_verify(x, u, dt):
+    """The Jacobians must match central finite differences of the exact model."""
+    x, u = _np(x), _np(u)
+    Nx = filters.numerical_jacobian(lambda z: motion_models.unicycle_model(z, u, dt), x, eps=1e-6)
+    Nu = filters.numerical_jacobian(lambda z: motion_models.unicycle_model(x, z, dt), u, eps=1e-6)
+
+    def verify(got):
+        problem = _compare_jac(got, (Nx, Nu)) if got is not None else "your function returned None"
+        if problem is None:
+            return None
+        return f"{problem} (expected: central finite differences of the exact model, step 1e-6)"
+    return verify
+
+
+def _jac_basic(rng):
+    return [
+        Case("a left arc: x = (1, 2, 0.5), v = 2 m/s, ω = 0.8 rad/s, dt = 0.5 s",
+             (np.array([1.0, 2.0, 0.5]), np.array([2.0, 0.8]), 0.5)),
+        Case("driving straight (ω = 0): the limit ∂x⁺/∂ω = −v Δt² sin θ / 2, no NaN",
+             (np.array([0.0, 0.0, 1.2]), np.array([3.0, 0.0]), 0.4)),
+        Case("turning on the spot (v = 0)", (np.array([2.0, -1.0, -0.7]), np.array([0.0, 1.5]), 0.3)),
+    ]
+
+
+def _jac_hidden(rng):
+    cases = []
+    for i in range(3):
+        x = rng.normal(size=3) * [4, 4, 2]
+        u = rng.normal(size=2) * [3, 1.5]
+        dt = float(rng.uniform(0.05, 1.0))
+        cases.append(Case(f"random state and input #{i + 1}, checked against central finite differences",
+                          (x, u, dt), verify=_fd_verify(x, u, dt)))
+    cases += [
+        Case("ω = 0 at heading π/2, checked against central finite differences",
+             (np.array([1.0, 1.0, PI / 2]), np.array([1.0, 0.0]), 1.0),
+             verify=_fd_verify(np.array([1.0, 1.0, PI / 2]), np.array([1.0, 0.0]), 1.0)),
+        Case("ω = 1e-9 rad/s at 15 m/s (terms like v/ω² lose all digits)",
+             (np.array([0.0, 0.0, 0.3]), np.array([15.0, 1e-9]), 0.5)),
+        Case("a fast turn backwards: v = -2 m/s, ω = -3 rad/s, dt = 0.25 s",
+             (np.array([5.0, 1.0, 4.0]), np.array([-2.0, -3.0]), 0.25)),
+        Case("dt = 0: F_x = I, F_u = 0", (np.array([1.0, 2.0, 3.0]), np.array([1.0, 1.0]), 0.0)),
+        Case("the inputs as Python lists", ([0.5, 0.5, 0.5], [1.0, 0.5], 0.2)),
+    ]
+    return cases
+
+
+register(Exercise(
+    id="m05.unicycle_jacobian", function="unicycle_jacobian", reference=motion_models.unicycle_jacobian,
+    signature="unicycle_jacobian(x, u, dt) -> (F_x (3,3), F_u (3,2))",
+    groups={"basic": _jac_basic, "hidden": _jac_hidden},
+    compare=_compare_jac,
+    mistakes=[
+        Mistake("these are the Jacobians of the Euler step (straight along the initial heading); differentiate "
+                "the exact arc: F_x[0,2] = −c sin φ with the chord c and φ = θ + ωΔt/2, and F_u has ∂/∂ω terms.",
+                wrong=_jac_euler),
+        Mistake("F_u's ∂x⁺/∂ω and ∂y⁺/∂ω are missing: the yaw rate bends the arc, so it moves the position too.",
+                wrong=_jac_no_domega),
+        Mistake("F_x is transposed: row i holds the derivatives of output i, F_x[i, j] = ∂x⁺_i/∂x_j.",
+                wrong=_jac_transposed),
+        Mistake("the arc Jacobian divides by ω (and by ω²): NaN at ω = 0; use the limits (or the chord form "
+                "with sinc and its derivative).", detect=_jac_nan_detect),
+        Mistake("terms like v/ω² (sin θ⁺ − sin θ) lose all their digits for tiny ω; below a threshold use the "
+                "ω → 0 limits, or the chord form with the Taylor series of sinc'.", wrong=_jac_arc),
+    ],
+    shortcuts=MOTION_SHORTCUTS,
+    time_limit=10.0,
+))
+
+
+# =========================================================================== madgwick_update
+
+def _compare_quat(got, exp) -> str | None:
+    """Unit quaternions equal to 1e-9 (q and −q are the same rotation)."""
+    if got is None:
+        return "your function returned None (a missing `return`?)"
+    try:
+        g = np.asarray(got, dtype=float)
+    except (TypeError, ValueError):
+        return f"your result is {type(got).__name__}, not an array of numbers"
+    e = np.asarray(exp, dtype=float)
+    if g.shape != (4,):
+        return f"shape {g.shape} instead of (4,): return the quaternion [w, x, y, z]"
+    if not np.all(np.isfinite(g)):
+        return "the quaternion contains NaN or inf"
+    n = np.linalg.norm(g)
+    if abs(n - 1.0) > 1e-9:
+        return f"|q| = {n:.9g}: normalise the quaternion after the step"
+    d = min(np.abs(g - e).max(), np.abs(g + e).max())
+    if d <= 1e-9:
+        return None
+    return f"got {np.array2string(g, precision=9)}, expected {np.array2string(e, precision=9)} (largest difference {d:.3g})"
+
+
+def _mw_variant(q, gyro, accel, dt, beta=madgwick.BETA_IMU, half=True, normalise_grad=True, order="q_w",
+                sign=-1.0, normalise_q=True, use_dt=True):
+    q = _np(q) / np.linalg.norm(_np(q))
+    w = _np(gyro)
+    a = _np(accel)
+    pw = np.array([0.0, *w])
+    prod = quat_multiply(q, pw) if order == "q_w" else quat_multiply(pw, q)
+    q_dot = (0.5 if half else 1.0) * prod
+    if np.linalg.norm(a) > 0:
+        grad = madgwick._gravity_gradient(q, a / np.linalg.norm(a))
+        if np.linalg.norm(grad) > 0:
+            q_dot = q_dot + sign * beta * (grad / np.linalg.norm(grad) if normalise_grad else grad)
+    q_new = q + q_dot * (dt if use_dt else 1.0)
+    return q_new / np.linalg.norm(q_new) if normalise_q else q_new
+
+
+def _q_from_rpy(r, p, y):
+    from ..geometry import matrix_to_quat, rpy_to_matrix
+    return matrix_to_quat(rpy_to_matrix(r, p, y))
+
+
+def _mw_basic(rng):
+    q_tilt = _q_from_rpy(0.2, -0.1, 0.5)
+    return [
+        Case("level and at rest, turning about z at 0.5 rad/s: the gyro alone moves q (no tilt to correct)",
+             (np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.0, 0.0, 0.5]), np.array([0.0, 0.0, 9.81]), 0.01),
+             {"beta": 0.1}),
+        Case("tilted estimate (roll 0.2, pitch -0.1 rad) while the accelerometer says level: the gradient "
+             "step pulls towards level", (q_tilt, np.array([0.01, -0.02, 0.03]), np.array([0.0, 0.0, 9.81]), 0.005),
+             {"beta": 0.1}),
+        Case("a random orientation, rotation rate and specific force, beta = 0.033",
+             (_q_from_rpy(*rng.uniform(-1, 1, 3)), rng.normal(size=3), rng.normal(size=3) + [0, 0, 9.81], 0.01),
+             {"beta": 0.033}),
+    ]
+
+
+def _mw_hidden(rng):
+    return [
+        Case("a quaternion that is not normalised (norm 2): normalise it first",
+             (2 * _q_from_rpy(0.1, 0.2, 0.3), np.array([0.1, 0.0, -0.2]), np.array([0.5, -0.3, 9.7]), 0.01), {"beta": 0.05}),
+        Case("the accelerometer in g instead of m/s² (only its direction matters)",
+             (_q_from_rpy(-0.3, 0.1, 1.0), np.array([0.2, 0.1, 0.0]), np.array([0.02, 0.03, 1.0]), 0.01), {"beta": 0.1}),
+        Case("free fall: accel = 0, no gravity direction to correct with (the gyro step only)",
+             (_q_from_rpy(0.1, 0.0, 0.0), np.array([0.0, 0.3, 0.0]), np.zeros(3), 0.02), {"beta": 0.1}),
+        Case("upside down (roll = π): the accelerometer reads −g along z",
+             (_q_from_rpy(PI - 0.05, 0.0, 0.0), np.array([0.0, 0.0, 0.1]), np.array([0.0, 0.0, -9.81]), 0.01), {"beta": 0.2}),
+        Case("a large gain (beta = 2.5) and a long step (0.1 s)",
+             (_q_from_rpy(0.4, -0.3, 2.0), np.array([0.3, -0.5, 0.8]), np.array([1.0, 2.0, 9.0]), 0.1), {"beta": 2.5}),
+        Case("a fast rotation about x (3 rad/s) from an arbitrary orientation",
+             (_q_from_rpy(*rng.uniform(-2, 2, 3)), np.array([3.0, 0.0, 0.0]), rng.normal(size=3) * 2 + [0, 0, 9.81], 0.005),
+             {"beta": 0.033}),
+        Case("the inputs as Python lists", ([1.0, 0.0, 0.0, 0.0], [0.1, 0.2, 0.3], [0.1, 0.0, 9.8], 0.01), {"beta": 0.041}),
+    ]
+
+
+register(Exercise(
+    id="m05.madgwick_update", function="madgwick_update", reference=madgwick.madgwick_update,
+    signature="madgwick_update(q, gyro, accel, dt, beta=0.033) -> (4,)",
+    groups={"basic": _mw_basic, "hidden": _mw_hidden},
+    compare=_compare_quat,
+    mistakes=[
+        Mistake("the gradient is not normalised: the correction is β ∇/|∇| (β is then the correction's rate in "
+                "rad/s, independent of how large the misfit is).",
+                wrong=lambda q, g, a, dt, beta=madgwick.BETA_IMU: _mw_variant(q, g, a, dt, beta, normalise_grad=False)),
+        Mistake("the gyro term is ½ q ⊗ [0, ω]: the factor ½ is missing.",
+                wrong=lambda q, g, a, dt, beta=madgwick.BETA_IMU: _mw_variant(q, g, a, dt, beta, half=False)),
+        Mistake("the product order is reversed: the body rate acts from the right, q̇ = ½ q ⊗ [0, ω] "
+                "([0, ω] ⊗ q would be a rate in the earth frame).",
+                wrong=lambda q, g, a, dt, beta=madgwick.BETA_IMU: _mw_variant(q, g, a, dt, beta, order="w_q")),
+        Mistake("the correction has the wrong sign: gradient descent goes against the gradient, q̇ = q̇_ω − β ∇/|∇|.",
+                wrong=lambda q, g, a, dt, beta=madgwick.BETA_IMU: _mw_variant(q, g, a, dt, beta, sign=1.0)),
+        Mistake("the rate must be integrated over the step: q + q̇ Δt (you added q̇ without Δt).",
+                wrong=lambda q, g, a, dt, beta=madgwick.BETA_IMU: _mw_variant(q, g, a, dt, beta, use_dt=False)),
+    ],
+    shortcuts=MADGWICK_SHORTCUTS,
+    time_limit=10.0,
+))
+
+
+# ======================================================================================= nis
+
+def _nis_basic(rng):
+    return [
+        Case("1-D: innovation 2 with variance 4 gives ν = 1", (np.array([2.0]), np.array([[4.0]]))),
+        Case("2-D, uncorrelated: y = (1, 3), S = diag(1, 9) gives ν = 2", (np.array([1.0, 3.0]), np.diag([1.0, 9.0]))),
+        Case("2-D, correlated S: the off-diagonal entries matter",
+             (np.array([1.0, -1.0]), np.array([[2.0, 1.5], [1.5, 2.0]]))),
+    ]
+
+
+def _nis_hidden(rng):
+    A = rng.normal(size=(3, 3))
+    return [
+        Case("a 3-D innovation with a random covariance", (rng.normal(size=3), A @ A.T + 0.3 * np.eye(3))),
+        Case("scalars: innovation 0.5, S = 0.25", (0.5, 0.25)),
+        Case("a GNSS outlier: 15 m off with σ = 1.5 m (ν ≫ the 99.9 % gate of 13.8)",
+             (np.array([15.0, -3.0]), 2.25 * np.eye(2))),
+        Case("the inputs as Python lists", ([0.3, 0.4], [[0.5, 0.1], [0.1, 0.5]])),
+        Case("invalid: S is not positive definite", (np.array([1.0, 1.0]), np.array([[1.0, 2.0], [2.0, 1.0]])),
+             raises=ValueError),
+        Case("invalid: a 2-D innovation with a (3,3) S", (np.zeros(2), np.eye(3)), raises=ValueError),
+    ]
+
+
+def _compare_nis(got, exp) -> str | None:
+    if isinstance(got, np.ndarray) and got.size == 1:
+        got = float(got.reshape(()))
+    return compare_scalar(got, exp, 1e-10, 1e-8)
+
+
+def _nis_variant(y, S, inverse=True, sqrt=False, by_dim=False, diag_only=False):
+    y = np.atleast_1d(_np(y))
+    S = np.atleast_2d(_np(S))
+    if diag_only:
+        v = float(np.sum(y**2 / np.diag(S)))
+    else:
+        v = float(y @ (np.linalg.solve(S, y) if inverse else S @ y))
+    if by_dim:
+        v /= y.size
+    return np.sqrt(v) if sqrt else v
+
+
+register(Exercise(
+    id="m05.nis", function="nis", reference=consistency.nis,
+    signature="nis(innovation, S) -> float",
+    groups={"basic": _nis_basic, "hidden": _nis_hidden},
+    compare=_compare_nis,
+    mistakes=[
+        Mistake("ν = yᵀ S⁻¹ y needs the inverse of S (you computed yᵀ S y).",
+                wrong=lambda y, S: _nis_variant(y, S, inverse=False)),
+        Mistake("you returned the Mahalanobis distance √(yᵀ S⁻¹ y); the NIS is its square (χ²-distributed).",
+                wrong=lambda y, S: _nis_variant(y, S, sqrt=True)),
+        Mistake("the NIS is not divided by the dimension (its mean is m for an m-dimensional measurement).",
+                wrong=lambda y, S: _nis_variant(y, S, by_dim=True)),
+        Mistake("only the diagonal of S was used (Σ yᵢ²/Sᵢᵢ); correlated innovations need the full S⁻¹.",
+                wrong=lambda y, S: _nis_variant(y, S, diag_only=True)),
+    ],
+    shortcuts=NIS_SHORTCUTS,
+    time_limit=10.0,
+))
+
+
+# ================================================================================ ekf_fusion
+#
+# Held-back drives: 60 s, a car on flat ground (odolib.fusion_runs.simulate_drive): wheels
+# 50 Hz, gyro 200 Hz, GNSS 5 Hz with white 1.5 m noise, 5 % outliers of 15 m and a 10 s outage.
+# The student's filter receives the run without ground truth.
+
+FUSION_DEFAULTS = {"sigma_v": 0.2, "sigma_omega": 0.01, "gate_probability": 0.999}
+FUSION_P0 = np.diag([0.5**2, 0.5**2, np.radians(2.0)**2])
+GROUP_SEEDS = {"basic": (51001, 51002), "hidden": (52001, 52002, 52003, 52004),
+               "consistency": tuple(range(53001, 53009))}
+GNSS_OFFSET = {51002: 0.01, 52002: 0.007, 52004: 0.013}   # fixes between wheel epochs
+
+
+def _reference_fusion(sequence, pose0, sigma_v: float = 0.2, sigma_omega: float = 0.01,
+                      gate_probability: float | None = 0.999, P0=None):
+    """The reference ekf_fusion of the exercise: ``odolib.fusion.ekf_fusion`` with GNSS only,
+    the gyro's yaw rate, the given noise, the exercise's P0; returns (t, X, P)."""
+    P0 = FUSION_P0 if P0 is None else np.asarray(P0, dtype=float)
+    cfg = fusion.FusionConfig(sigma_v=sigma_v, sigma_omega=sigma_omega, gyro_bias=False, use_gyro=True, gnss=True,
+                              gnss_gate=gate_probability, P0=tuple(np.sqrt(np.diag(P0))))
+    res = fusion.ekf_fusion(sequence, pose0, cfg)
+    return res.t, res.x, res.P
+
+
+@functools.lru_cache(maxsize=None)
+def _drive(seed: int):
+    return simulate_drive(seed, gnss_offset=GNSS_OFFSET.get(seed, 0.0))
+
+
+def _errors(run, result):
+    """Position error (N,) [m], heading error (N,) [rad], full error (N,3) against the truth."""
+    t, X, _ = result
+    truth = run.true_states(t)
+    err = np.column_stack([X[:, :2] - truth[:, :2], wrap_angle(X[:, 2] - truth[:, 2])])
+    return np.linalg.norm(err[:, :2], axis=1), np.abs(err[:, 2]), err
+
+
+@functools.lru_cache(maxsize=None)
+def _reference_stats(seed: int):
+    run = _drive(seed)
+    res = _reference_fusion(run.without_ground_truth(), run.pose0(), **FUSION_DEFAULTS)
+    pos, head, err = _errors(run, res)
+    ne = consistency.nees_series(err, res[2])
+    return {"pos": float(pos.mean()), "head": float(head.mean()), "nees": ne, "max_pos": float(pos.max())}
+
+
+def _format_problem(got, run) -> str | None:
+    """The shape contract: (t (N,), X (N,3), P (N,3,3)) with t = wheels.t, finite, P symmetric PSD."""
+    n = len(run.wheels.t)
+    if got is None:
+        return "your function returned None (a missing `return`?)"
+    if not isinstance(got, (tuple, list)) or len(got) != 3:
+        return f"expected a tuple (t, X, P), got {describe(got, 120)}"
+    try:
+        t, X, P = (np.asarray(v, dtype=float) for v in got)
+    except (TypeError, ValueError):
+        return "t, X, P must be arrays of numbers"
+    if t.shape != (n,) or not np.allclose(t, run.wheels.t, atol=1e-9, rtol=0):
+        return f"t must be the {n} wheel timestamps sequence.wheels.t (got shape {t.shape})"
+    if X.shape != (n, 3):
+        return f"X has shape {X.shape}, expected ({n}, 3): one state [x, y, θ] per wheel epoch"
+    if P.shape != (n, 3, 3):
+        return f"P has shape {P.shape}, expected ({n}, 3, 3): one covariance per wheel epoch"
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(P))):
+        k = int(np.argmax(~(np.all(np.isfinite(X), axis=1) & np.all(np.isfinite(P), axis=(1, 2)))))
+        return f"NaN or inf in the state or covariance from epoch {k} (t = {run.wheels.t[k]:.2f} s) on"
+    asym = np.abs(P - np.transpose(P, (0, 2, 1))).max(axis=(1, 2)) / np.maximum(np.abs(P).max(axis=(1, 2)), 1e-300)
+    if np.any(asym > 1e-9):
+        k = int(np.argmax(asym > 1e-9))
+        return f"P at epoch {k} is not symmetric (relative asymmetry {asym[k]:.2g})"
+    eig = np.linalg.eigvalsh(0.5 * (P + np.transpose(P, (0, 2, 1))))
+    if np.any(eig[:, 0] < -1e-12 * np.maximum(eig[:, -1], 1e-300)):
+        k = int(np.argmax(eig[:, 0] < -1e-12 * eig[:, -1]))
+        return f"P at epoch {k} has a negative eigenvalue ({eig[k, 0]:.3g}): not a covariance"
+    return None
+
+
+def _accuracy_verify(seed: int, extra: str = ""):
+    def verify(got):
+        run = _drive(seed)
+        problem = _format_problem(got, run)
+        if problem:
+            return problem
+        t, X, P = (np.asarray(v, dtype=float) for v in got)
+        if np.abs(X[0] - run.pose0()).max() > 1e-6:
+            return f"X[0] must be pose0 = {np.round(run.pose0(), 4)}, got {np.round(X[0], 4)}"
+        ref = _reference_stats(seed)
+        pos, head, err = _errors(run, (t, X, P))
+        bound_pos = 1.5 * ref["pos"] + 0.1
+        bound_head = 1.5 * ref["head"] + np.radians(0.3)
+        if pos.mean() > bound_pos:
+            k = int(np.argmax(pos))
+            return (f"mean position error {pos.mean():.2f} m, allowed {bound_pos:.2f} m (the reference reaches "
+                    f"{ref['pos']:.2f} m); the largest error is {pos[k]:.2f} m at t = {t[k]:.1f} s. "
+                    f"Outliers of 15 m are in this run: do you gate the fixes (NIS > χ²₂ threshold → skip)? "
+                    f"Is the GNSS noise R = σ² I? Do you update at every fix?{extra}")
+        if head.mean() > bound_head:
+            return (f"mean heading error {np.degrees(head.mean()):.2f}°, allowed {np.degrees(bound_head):.2f}° "
+                    f"(the reference reaches {np.degrees(ref['head']):.2f}°): is the yaw rate the gyro's "
+                    f"(sequence.imu.gyro[:, 2], averaged over each wheel interval)?")
+        return None
+    return verify
+
+
+def _ekf_case(seed: int, description: str) -> Case:
+    run = _drive(seed)
+    return Case(description, (run.without_ground_truth(), run.pose0()), dict(FUSION_DEFAULTS),
+                verify=_accuracy_verify(seed))
+
+
+def _ekf_basic(rng):
+    return [
+        _ekf_case(51001, "held-back drive #1 (60 s, GNSS 5 Hz with outliers and a 10 s outage): output "
+                         "format, start at pose0, and the mean position and heading errors"),
+        _ekf_case(51002, "held-back drive #2, GNSS fixes 10 ms after the wheel epochs (asynchronous)"),
+    ]
+
+
+def _ekf_hidden(rng):
+    return [_ekf_case(s, f"held-back drive #{i + 3}: accuracy against the ground truth")
+            for i, s in enumerate(GROUP_SEEDS["hidden"])]
+
+
+NEES_PROBABILITY = 0.95
+NEES_MIN_INSIDE = 0.5      # fraction of epochs whose Monte Carlo NEES lies in its 95 % band
+
+
+def _ekf_consistency(rng):
+    seeds = GROUP_SEEDS["consistency"]
+    collected: dict[int, np.ndarray] = {}
+
+    def per_run(seed, last):
+        def verify(got):
+            run = _drive(seed)
+            problem = _format_problem(got, run)
+            if problem:
+                return problem
+            t, X, P = (np.asarray(v, dtype=float) for v in got)
+            _, _, err = _errors(run, (t, X, P))
+            ne = consistency.nees_series(err, 0.5 * (P + np.transpose(P, (0, 2, 1))))
+            collected[seed] = ne
+            ref = _reference_stats(seed)
+            if ne.mean() > max(20.0, 5.0 * ref["nees"].mean()):
+                return (f"the NEES of this run averages {ne.mean():.1f} (a consistent 3-state filter: about 3): "
+                        f"your P is far too small for your errors. Is the process noise F_u Q_u F_uᵀ added at "
+                        f"every prediction (also the partial ones before a fix)? Is R = σ² I?")
+            if not last:
+                return None
+            missing = [s for s in seeds if s not in collected]
+            if missing:
+                return f"the Monte Carlo test needs all {len(seeds)} runs; {len(missing)} failed before"
+            M = len(seeds)
+            mean_ne = np.mean([collected[s] for s in seeds], axis=0)
+            lo, hi = consistency.chi2_bounds(3, NEES_PROBABILITY, M)
+            inside = float(np.mean((mean_ne >= lo) & (mean_ne <= hi)))
+            if inside >= NEES_MIN_INSIDE:
+                return None
+            above = float(np.mean(mean_ne > hi))
+            verdict = ("over-confident (P too small: process noise missing or too small, R too small)"
+                       if above > 0.5 * (1 - inside) else
+                       "under-confident (P too large: Q or R too large, P0 too large)")
+            return (f"the average NEES over the {M} runs lies inside its {100 * NEES_PROBABILITY:.0f} % χ² band "
+                    f"[{lo:.2f}, {hi:.2f}] for only {100 * inside:.0f} % of the epochs (required: "
+                    f"{100 * NEES_MIN_INSIDE:.0f} %); its time average is {mean_ne.mean():.2f} (3 expected): "
+                    f"the filter is {verdict}")
+        return verify
+
+    cases = []
+    for i, s in enumerate(seeds):
+        run = _drive(s)
+        last = i == len(seeds) - 1
+        desc = (f"Monte Carlo run {i + 1} of {len(seeds)}: NEES of the run"
+                + ("; then the average NEES of all runs must lie in its 95 % χ² band" if last else ""))
+        cases.append(Case(desc, (run.without_ground_truth(), run.pose0()), dict(FUSION_DEFAULTS),
+                          verify=per_run(s, last)))
+    return cases
+
+
+def _compare_fusion(got, exp) -> str | None:
+    """Used only to recognise known mistakes: the states within 1 mm / 1e-5 rad."""
+    try:
+        X, Y = np.asarray(got[1], float), np.asarray(exp[1], float)
+    except (TypeError, ValueError, IndexError):
+        return "not comparable"
+    if X.shape != Y.shape or not np.all(np.isfinite(X)):
+        return "different shapes"
+    return None if np.abs(X - Y).max() <= 1e-3 else "different"
+
+
+register(Exercise(
+    id="m05.ekf_fusion", function="ekf_fusion", reference=_reference_fusion,
+    signature="ekf_fusion(sequence, pose0, sigma_v=0.2, sigma_omega=0.01, gate_probability=0.999, P0=None) "
+              "-> (t (N,), X (N,3), P (N,3,3))",
+    groups={"basic": _ekf_basic, "hidden": _ekf_hidden, "consistency": _ekf_consistency},
+    compare=_compare_fusion,
+    mistakes=[
+        Mistake("the GNSS outliers are not gated: a fix whose NIS exceeds χ²₂⁻¹(gate_probability) must be skipped.",
+                wrong=lambda seq, pose0, sigma_v=0.2, sigma_omega=0.01, gate_probability=0.999, P0=None:
+                _reference_fusion(seq, pose0, sigma_v, sigma_omega, None, P0)),
+        Mistake("the process noise is missing in the prediction: P⁻ = F_x P F_xᵀ + F_u Q_u F_uᵀ.",
+                wrong=lambda seq, pose0, sigma_v=0.2, sigma_omega=0.01, gate_probability=0.999, P0=None:
+                _reference_fusion(seq, pose0, 0.0, 0.0, gate_probability, P0)),
+    ],
+    shortcuts=FUSION_SHORTCUTS,
+    time_limit=60.0,
+))
