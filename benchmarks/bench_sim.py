@@ -39,15 +39,17 @@ def bench_scan(repeats: int = 10) -> None:
         lidar = Lidar(T_b_l=CAR_LIDAR_MOUNT)
         rng = np.random.default_rng(0)
         lidar.scan(world, motion, 5.0, rng)  # warm-up
-        times, npts = [], []
+        times, cpu, npts = [], [], []
         for t in np.linspace(3.0, motion.t1 - 3.0, repeats):
-            a = time.perf_counter()
+            a, c = time.perf_counter(), time.process_time()
             s = lidar.scan(world, motion, float(t), rng)
             times.append(time.perf_counter() - a)
+            cpu.append(time.process_time() - c)
             npts.append(len(s.points))
         print(f"LiDAR scan ({'flat' if flat else 'relief'} ground, {lidar.config.rings} x "
-              f"{lidar.config.azimuth_steps} rays): median {np.median(times) * 1e3:.0f} ms, "
-              f"max {np.max(times) * 1e3:.0f} ms, {np.mean(npts):.0f} points")
+              f"{lidar.config.azimuth_steps} rays): median {np.median(times) * 1e3:.0f} ms wall, "
+              f"{np.median(cpu) * 1e3:.0f} ms CPU, max {np.max(times) * 1e3:.0f} ms wall, "
+              f"{np.mean(npts):.0f} points (load average {os.getloadavg()[0]:.1f})")
 
 
 def main(argv=None) -> int:

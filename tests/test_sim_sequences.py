@@ -108,7 +108,7 @@ def test_lab_robot_short_version(cache):
     assert seq.magnetometer is not None and len(seq.wheels) > 10
     assert seq.rgbd is not None and len(seq.rgbd) == 3
     rgb, depth, t = seq.rgbd.frame(1)
-    assert rgb.shape == (480, 640, 3) and depth.shape == (480, 640) and t == pytest.approx(0.1)
+    assert rgb.shape == (240, 320, 3) and depth.shape == (240, 320) and t == pytest.approx(0.1)
     assert np.nanmedian(depth[depth > 0]) < 10.0  # inside a 10 m room
     T_b_c = seq.extrinsic("T_b_camera")
     assert np.allclose(T_b_c[:3, :3] @ [0, 0, 1], [np.cos(np.radians(10)), 0, -np.sin(np.radians(10))])
@@ -122,3 +122,11 @@ def test_cli_list_and_make(cache, tmp_path, capsys):
     assert (tmp_path / "x" / "velodyne" / "000001.bin").is_file()
     assert odolib_main(["data", "make", "no-such"]) == 2
     assert "known sequences" in capsys.readouterr().err
+
+
+def test_desk_rgbd_is_built_through_its_dotted_path(cache):
+    seq = S.load_sequence("desk-rgbd", frames=2)
+    assert S.SEQUENCES["desk-rgbd"].builder == "odolib.sim.rgbd_sequences:build_desk_rgbd"
+    assert seq.rgbd is not None and len(seq.rgbd) == 2
+    assert seq.ground_truth is not None and len(seq.ground_truth) == 2
+    assert seq.imu is None and seq.lidar is None

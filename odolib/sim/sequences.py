@@ -11,14 +11,15 @@ name                   content
                        and a 4 m hill (about 95 s, two stops): LiDAR 10 Hz (KITTI odometry
                        layout), IMU 200 Hz, wheel encoders 50 Hz (a wet stretch), GNSS 5 Hz
                        (an outage, outliers), ground truth 200 Hz
-``campus-drive-flat``  the same drive on perfectly flat ground (no relief, hill or curbs) through
-                       an open campus (the buildings and trees, no parked cars or street
-                       furniture): the ring pattern of the scans biases point-to-point ICP
-                       towards zero motion and KISS-ICP undershoots by tens of per cent (in
-                       the fully furnished street the many corners keep it within ~1 %)
+``campus-drive-flat``  the first 30 s of the same drive (driving off, the first corner, the
+                       east street; ~190 m) on perfectly flat ground (no relief, hill or
+                       curbs) through an open campus (the buildings and trees, no parked cars
+                       or street furniture): the ring pattern of the scans biases
+                       point-to-point ICP towards zero motion (KISS-ICP undershoots by tens of
+                       per cent while driving off; frame-to-frame ICP all the way)
 ``lab-robot``          a differential-drive robot for 120 s in a 10 m x 10 m lab: wheel encoders
-                       100 Hz, IMU 200 Hz, magnetometer 50 Hz, RGB-D camera 10 Hz (TUM RGB-D
-                       layout in ``rgbd/``), ground truth 200 Hz; no GNSS indoors
+                       100 Hz, IMU 200 Hz, magnetometer 50 Hz, RGB-D camera 10 Hz at 320 x 240
+                       (TUM RGB-D layout in ``rgbd/``), ground truth 200 Hz; no GNSS indoors
 ``desk-rgbd``          a hand-held RGB-D camera over desks at 30 Hz with named segments (exposure
                        change, low texture, motion blur, fast motion); built by
                        ``odolib.sim.rgbd_sequences.build_desk_rgbd``
@@ -92,10 +93,11 @@ SEQUENCES = MappingProxyType({s.name: s for s in (
     SequenceSpec("campus-drive-flat", "odolib.sim.sequences:build_campus_drive",
                  "the campus drive on perfectly flat ground through an open campus (ICP "
                  "ring-pattern undershoot)",
-                 kwargs=(("flat_ground", True), ("parked_cars", False), ("street_furniture", False))),
+                 kwargs=(("flat_ground", True), ("parked_cars", False), ("street_furniture", False),
+                         ("duration", 30.0))),
     SequenceSpec("lab-robot", "odolib.sim.sequences:build_lab_robot",
                  "differential-drive robot, 120 s in a 10 m x 10 m lab: wheels, IMU, "
-                 "magnetometer, RGB-D 10 Hz (TUM), ground truth; no GNSS"),
+                 "magnetometer, RGB-D 10 Hz 320x240 (TUM), ground truth; no GNSS"),
     SequenceSpec("desk-rgbd", "odolib.sim.rgbd_sequences:build_desk_rgbd",
                  "hand-held RGB-D camera over desks, 30 Hz (TUM), segments: exposure change, "
                  "low texture, motion blur, fast motion"),
@@ -366,11 +368,12 @@ def _config_dict(cfg) -> dict:
 
 def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_ground: bool = False,
                        parked_cars: bool = True, street_furniture: bool = True,
-                       workers: int | None = None) -> Path:
+                       duration: float | None = None, workers: int | None = None) -> Path:
     """Generate ``campus-drive`` (flat ground, no parked cars: ``campus-drive-flat``) into out_dir.
 
     frames: keep the first N LiDAR scans (and every other sensor up to the last scan's time);
     seed: world layout and noise; flat_ground, parked_cars, street_furniture: see ``urban_world``;
+    duration: keep only the first ``duration`` seconds of the drive (None: all of it);
     workers: processes for the LiDAR (default 2, or ``$ODOLIB_SIM_WORKERS``).
     """
     from ..datasets.kitti import write_kitti_sequence_metadata
@@ -391,6 +394,8 @@ def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_g
     motion = car_loop_motion(world)
     rate = LidarConfig().rate_hz
     times = np.arange(0.0, motion.t1 + 1e-9, 1.0 / rate)
+    if duration is not None:
+        times = times[times <= duration + 1e-9]
     if frames is not None:
         times = times[:frames]
     t_end = float(times[-1])
@@ -447,14 +452,17 @@ def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_g
     return out
 
 
-build_campus_drive.version = "1"
+build_campus_drive.version = "2"
 
 
-def build_lab_robot(out_dir, frames: int | None = None, seed: int = 0, camera_rate: float = 10.0) -> Path:
+def build_lab_robot(out_dir, frames: int | None = None, seed: int = 0, camera_rate: float = 10.0,
+                    image_scale: float = 0.5) -> Path:
     """Generate ``lab-robot`` into out_dir.
 
     frames: keep the first N camera frames (and every other sensor up to that time); seed: the
-    lab's furniture and the noise; camera_rate: RGB-D frame rate [Hz].
+    lab's furniture and the noise; camera_rate: RGB-D frame rate [Hz]; image_scale: of the
+    640 x 480 Kinect-like camera (0.5: 320 x 240, which keeps the 1200 frames quick to render
+    and small on disk).
     """
     from ..camera import TUM_DEFAULT
     from ..datasets.euroc import write_magnetometer_csv
@@ -490,12 +498,12 @@ def build_lab_robot(out_dir, frames: int | None = None, seed: int = 0, camera_ra
     except ImportError:  # pragma: no cover - the camera module is optional
         write_rgbd_stream = None
         camera_note = "skipped: odolib.sim.rgbd_sequences.write_rgbd_stream is not available"
+    cam = TUM_DEFAULT.scaled(image_scale) if image_scale != 1.0 else TUM_DEFAULT
     if write_rgbd_stream is not None:
         T_w_c = motion.pose(times) @ ROBOT_CAMERA_MOUNT
         pose_fn = lambda ts: motion.pose(np.clip(ts, motion.t0, motion.t1)) @ ROBOT_CAMERA_MOUNT  # noqa: E731
-        write_rgbd_stream(world, times, T_w_c, TUM_DEFAULT, out / "rgbd", None, seed, pose_fn=pose_fn,
+        write_rgbd_stream(world, times, T_w_c, cam, out / "rgbd", None, seed, pose_fn=pose_fn,
                           name="lab-robot")
-    cam = TUM_DEFAULT
     _write_yaml(out / "sensors.yaml", {
         "sequence": "lab-robot", "description": SEQUENCES["lab-robot"].description,
         "seed": seed, "frames": frames, "duration_s": t_end,
@@ -516,4 +524,4 @@ def build_lab_robot(out_dir, frames: int | None = None, seed: int = 0, camera_ra
     return out
 
 
-build_lab_robot.version = "1"
+build_lab_robot.version = "2"
