@@ -2,7 +2,8 @@
 
     python benchmarks/bench_sim.py [--out DIR] [--only NAME ...] [--frames N] [--workers W]
 
-Prints the median time of a LiDAR scan (64 x 1800 rays, urban world with relief and flat),
+Prints the median time of a LiDAR scan (64 x 1024 rays as in the sequences, and 64 x 1800,
+the sensor's default; the worlds of campus-drive and campus-drive-flat),
 the wall time of each named sequence (into a fresh folder: DIR or a temporary one), the total,
 and the peak resident memory of this process and of its worker processes. Goal (issue 3): all
 named sequences in at most 5 minutes on a 2-core machine, memory well below 4 GB, a LiDAR scan
@@ -28,15 +29,15 @@ def _peak_mb(who: int) -> float:
 
 
 def bench_scan(repeats: int = 10) -> None:
-    from odolib.sim.lidar import Lidar
+    from odolib.sim.lidar import Lidar, LidarConfig
     from odolib.sim.motion import car_loop_motion
-    from odolib.sim.sequences import CAR_LIDAR_MOUNT
+    from odolib.sim.sequences import CAR_LIDAR_AZIMUTH_STEPS, CAR_LIDAR_MOUNT
     from odolib.sim.world import urban_world
 
-    for flat in (False, True):
-        world = urban_world(0, flat_ground=flat)
+    for flat, steps in ((False, CAR_LIDAR_AZIMUTH_STEPS), (False, 1800), (True, CAR_LIDAR_AZIMUTH_STEPS)):
+        world = urban_world(0, flat_ground=flat, parked_cars=not flat, street_furniture=not flat)
         motion = car_loop_motion(world)
-        lidar = Lidar(T_b_l=CAR_LIDAR_MOUNT)
+        lidar = Lidar(LidarConfig(azimuth_steps=steps), T_b_l=CAR_LIDAR_MOUNT)
         rng = np.random.default_rng(0)
         lidar.scan(world, motion, 5.0, rng)  # warm-up
         times, cpu, npts = [], [], []
@@ -46,7 +47,7 @@ def bench_scan(repeats: int = 10) -> None:
             times.append(time.perf_counter() - a)
             cpu.append(time.process_time() - c)
             npts.append(len(s.points))
-        print(f"LiDAR scan ({'flat' if flat else 'relief'} ground, {lidar.config.rings} x "
+        print(f"LiDAR scan ({'campus-drive-flat' if flat else 'campus-drive'} world, {lidar.config.rings} x "
               f"{lidar.config.azimuth_steps} rays): median {np.median(times) * 1e3:.0f} ms wall, "
               f"{np.median(cpu) * 1e3:.0f} ms CPU, max {np.max(times) * 1e3:.0f} ms wall, "
               f"{np.mean(npts):.0f} points (load average {os.getloadavg()[0]:.1f})")

@@ -10,15 +10,15 @@ import pytest
 kiss = pytest.importorskip("kiss_icp.kiss_icp")
 from kiss_icp.config import KISSConfig  # noqa: E402
 
-from odolib.sim.lidar import Lidar  # noqa: E402
+from odolib.sim.lidar import Lidar, LidarConfig  # noqa: E402
 from odolib.sim.motion import car_loop_motion  # noqa: E402
-from odolib.sim.sequences import CAR_LIDAR_MOUNT  # noqa: E402
+from odolib.sim.sequences import CAR_LIDAR_AZIMUTH_STEPS, CAR_LIDAR_MOUNT  # noqa: E402
 from odolib.sim.world import urban_world  # noqa: E402
 
 
 def _path_ratio(world, t0=12.0, n=80):
     motion = car_loop_motion(world)
-    lidar = Lidar(T_b_l=CAR_LIDAR_MOUNT)
+    lidar = Lidar(LidarConfig(azimuth_steps=CAR_LIDAR_AZIMUTH_STEPS), T_b_l=CAR_LIDAR_MOUNT)
     cfg = KISSConfig()
     cfg.mapping.voxel_size = 1.0
     cfg.data.deskew = False

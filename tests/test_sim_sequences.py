@@ -42,7 +42,7 @@ def test_campus_drive_short_version_round_trip(cache):
     stamp = json.loads((path / ".odolib-sequence.json").read_text())
     assert stamp["frames"] == 3 and stamp["generator_version"] == S.GENERATOR_VERSION
     # KITTI part: scans, times, poses in the LiDAR frame equal the ground truth
-    assert len(seq.lidar) == 3 and seq.lidar.scan(0).shape[1] == 4 and len(seq.lidar.scan(0)) > 90000
+    assert len(seq.lidar) == 3 and seq.lidar.scan(0).shape[1] == 4 and len(seq.lidar.scan(0)) > 55000
     assert np.allclose(seq.lidar.times, [0.0, 0.1, 0.2])
     T_b_l = seq.extrinsic("T_b_lidar")
     gt = seq.ground_truth

@@ -8,9 +8,9 @@ for short versions such as ``frames=20``), later calls read it from there.
 name                   content
 =====================  ==========================================================================
 ``campus-drive``       a car once around a ~536 m city-block loop on terrain with relief, curbs
-                       and a 4 m hill (about 95 s, two stops): LiDAR 10 Hz (KITTI odometry
-                       layout), IMU 200 Hz, wheel encoders 50 Hz (a wet stretch), GNSS 5 Hz
-                       (an outage, outliers), ground truth 200 Hz
+                       and a 4 m hill (about 95 s, two stops): LiDAR 64 x 1024 at 10 Hz (KITTI
+                       odometry layout), IMU 200 Hz, wheel encoders 50 Hz (a wet stretch),
+                       GNSS 5 Hz (an outage, outliers), ground truth 200 Hz
 ``campus-drive-flat``  the first 30 s of the same drive (driving off, the first corner, the
                        east street; ~190 m) on perfectly flat ground (no relief, hill or
                        curbs) through an open campus (the buildings and trees, no parked cars
@@ -65,7 +65,8 @@ from typing import Callable
 import numpy as np
 
 __all__ = [
-    "SequenceSpec", "SEQUENCES", "GENERATOR_VERSION", "list_sequences", "describe_sequences",
+    "SequenceSpec", "SEQUENCES", "GENERATOR_VERSION", "CAR_LIDAR_AZIMUTH_STEPS",
+    "list_sequences", "describe_sequences",
     "data_root", "sequence_path", "load_sequence", "make_sequence",
     "build_campus_drive", "build_lab_robot", "CAR_LIDAR_MOUNT", "ROBOT_CAMERA_MOUNT",
 ]
@@ -244,6 +245,11 @@ def _mount(translation, R=None) -> np.ndarray:
 #: road, as KITTI's Velodyne).
 CAR_LIDAR_MOUNT = _mount([0.8, 0.0, 1.42])
 
+#: The campus drive's LiDAR: the HDL-64-like elevation table with 1024 columns per sweep (as an
+#: Ouster OS1-64 in its 1024x10 mode; KISS-ICP's drift is the same as with 1800 columns, and the
+#: sequence is half the size and time). ``LidarConfig()`` alone gives 1800 columns.
+CAR_LIDAR_AZIMUTH_STEPS = 1024
+
 
 def _robot_camera_mount() -> np.ndarray:
     from ..camera import T_BODY_OPTICAL
@@ -270,7 +276,7 @@ def _lidar_worker(args, world=None, motion=None) -> int:
     rebuilds the deterministic world and motion, or in-process with the given ones)."""
     out_dir, seed, flat_ground, parked_cars, furniture, times, indices = args
     from ..datasets.kitti import write_velodyne_bin
-    from .lidar import Lidar
+    from .lidar import Lidar, LidarConfig
     from .motion import car_loop_motion
     from .world import urban_world
 
@@ -278,7 +284,7 @@ def _lidar_worker(args, world=None, motion=None) -> int:
         world = urban_world(seed, flat_ground=flat_ground, parked_cars=parked_cars,
                             street_furniture=furniture)
         motion = car_loop_motion(world)
-    lidar = Lidar(T_b_l=CAR_LIDAR_MOUNT)
+    lidar = Lidar(LidarConfig(azimuth_steps=CAR_LIDAR_AZIMUTH_STEPS), T_b_l=CAR_LIDAR_MOUNT)
     for k in indices:
         scan = lidar.scan(world, motion, times[k], _rng(seed, 101, k))
         write_velodyne_bin(Path(out_dir) / "velodyne" / f"{k:06d}.bin", scan.as_kitti())
@@ -445,14 +451,14 @@ def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_g
         "extrinsics": {"T_b_lidar": CAR_LIDAR_MOUNT.tolist(), "T_b_imu": np.eye(4).tolist(),
                        "T_b_gnss": _mount(gnss_cfg.lever_arm).tolist(),
                        "T_cam0_lidar": T_CAM0_LIDAR.tolist()},
-        "lidar": _config_dict(LidarConfig()),
+        "lidar": _config_dict(LidarConfig(azimuth_steps=CAR_LIDAR_AZIMUTH_STEPS)),
         "imu": _config_dict(imu_cfg), "wheels": _config_dict(wheel_cfg), "gnss": _config_dict(gnss_cfg),
         "gravity": [0.0, 0.0, -9.81],
     })
     return out
 
 
-build_campus_drive.version = "2"
+build_campus_drive.version = "3"
 
 
 def build_lab_robot(out_dir, frames: int | None = None, seed: int = 0, camera_rate: float = 10.0,
