@@ -34,6 +34,7 @@ __all__ = [
     "essential_from_pose",
     "sampson_distance",
     "essential_ransac",
+    "refine_essential",
     "decompose_essential",
     "triangulate",
     "recover_pose",
@@ -157,6 +158,74 @@ def _eight_point_batch(h1: np.ndarray, h2: np.ndarray) -> np.ndarray:
     return U @ np.diag([1.0, 1.0, 0.0]) @ Vt2
 
 
+def _sampson_residuals(E, h1, h2):
+    """Signed square roots of the Sampson distances (the residuals whose squares it sums)."""
+    Ex1 = h1 @ E.T
+    Etx2 = h2 @ E
+    den = Ex1[:, 0] ** 2 + Ex1[:, 1] ** 2 + Etx2[:, 0] ** 2 + Etx2[:, 1] ** 2
+    return np.sum(h2 * Ex1, axis=1) / np.sqrt(np.maximum(den, 1e-300))
+
+
+def refine_essential(E, x1, x2, iterations: int = 10) -> np.ndarray:
+    """Minimise the Sampson error of an essential matrix over the essential manifold.
+
+    E: (3,3) initial essential matrix (e.g. from :func:`essential_eight_point`); x1, x2: (N,2)
+    normalised coordinates of inliers (N >= 6).
+    iterations: Levenberg-Marquardt steps at most.
+
+    The linear eight-point minimises an *algebraic* error, which weighs the correspondences
+    unequally and degrades when the parallax is small; the Sampson distance is a first-order
+    approximation of the geometric (reprojection) error (HZ sec. 11.4.3). E is parametrised as
+    ``[t]x R`` with ``R = exp([w]x) R0`` and ``t`` moved in the tangent plane of the unit sphere
+    (5 degrees of freedom); the Jacobian is taken by central differences. Returns the refined
+    (3,3) E (singular values (1, 1, 0), sign as :func:`essential_eight_point`); a step that does
+    not lower the error is rejected, so the result is never worse than E.
+    """
+    from .geometry import skew, so3_exp
+    a, b = _pair(x1, x2, 6)
+    h1 = np.column_stack([a, np.ones(len(a))])
+    h2 = np.column_stack([b, np.ones(len(b))])
+    R0, t0, _ = recover_pose(E, a, b)
+    # basis of the tangent plane at t0
+    e = np.eye(3)[np.argmin(np.abs(t0))]
+    b1 = np.cross(t0, e)
+    b1 /= np.linalg.norm(b1)
+    b2 = np.cross(t0, b1)
+
+    def make(p):
+        t = t0 + p[3] * b1 + p[4] * b2
+        t = t / np.linalg.norm(t)
+        return skew(t) @ so3_exp(p[:3]) @ R0
+
+    def cost(E_):
+        r = _sampson_residuals(E_, h1, h2)
+        return r, float(r @ r)
+
+    params = np.zeros(5)
+    r, c = cost(make(params))
+    lam = 1e-3
+    for _ in range(int(iterations)):
+        J = np.empty((len(r), 5))
+        for k in range(5):
+            d = np.zeros(5)
+            d[k] = 1e-7
+            J[:, k] = (cost(make(params + d))[0] - cost(make(params - d))[0]) / 2e-7
+        H = J.T @ J
+        g = J.T @ r
+        step = -np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-12), g)
+        r_new, c_new = cost(make(params + step))
+        if c_new < c:
+            params, r, c = params + step, r_new, c_new
+            lam *= 0.3
+            if np.linalg.norm(step) < 1e-10:
+                break
+        else:
+            lam *= 10.0
+            if lam > 1e8:
+                break
+    return _sign_normalise(_enforce_essential(make(params)))
+
+
 def essential_ransac(x1, x2, threshold: float, iterations: int = 1000,
                      confidence: float = 0.999, seed=None) -> tuple[np.ndarray, np.ndarray]:
     """Essential matrix robust to wrong correspondences: RANSAC over 8-point samples.
@@ -169,8 +238,9 @@ def essential_ransac(x1, x2, threshold: float, iterations: int = 1000,
     seed: seed of ``np.random.default_rng``.
 
     Hypotheses are scored in batches of 32 (vectorised SVDs); each new best one is refit on its
-    inliers at once (LO-RANSAC), and the final best (most inliers) is refit on all its inliers
-    with :func:`essential_eight_point`. Returns ``(E (3,3), inliers (N,)
+    inliers at once (LO-RANSAC); the final best is refit on its inliers with
+    :func:`essential_eight_point` and refined on the Sampson error (:func:`refine_essential`),
+    which matters when the parallax is small and the linear fit is poorly conditioned. Returns ``(E (3,3), inliers (N,)
     bool)``. (OpenCV's ``findEssentialMat`` uses Nister's five-point solver instead, which
     needs fewer samples; the result is the same model.)
     """
@@ -182,7 +252,7 @@ def essential_ransac(x1, x2, threshold: float, iterations: int = 1000,
     n = len(a)
     h1 = np.column_stack([a, np.ones(n)])
     h2 = np.column_stack([b, np.ones(n)])
-    best_count, best_mask = -1, None
+    best_count, best_mask, best_E = -1, None, None
     needed, drawn = float(iterations), 0
     batch = 32
     while drawn < min(int(iterations), needed):
@@ -198,7 +268,7 @@ def essential_ransac(x1, x2, threshold: float, iterations: int = 1000,
         counts = inl.sum(axis=1)
         k = int(np.argmax(counts))
         if counts[k] > best_count:
-            best_count, best_mask = int(counts[k]), inl[k]
+            best_count, best_mask, best_E = int(counts[k]), inl[k], Es[k]
             if best_count >= 8:
                 # local optimisation (Chum, Matas & Kittler, "Locally optimized RANSAC", 2003):
                 # a least-squares refit on the inliers of a new best hypothesis is far more
@@ -208,7 +278,7 @@ def essential_ransac(x1, x2, threshold: float, iterations: int = 1000,
                     E_lo = essential_eight_point(a[best_mask], b[best_mask])
                     inl_lo = sampson_distance(E_lo, a, b) < thr2
                     if inl_lo.sum() > best_count:
-                        best_count, best_mask = int(inl_lo.sum()), inl_lo
+                        best_count, best_mask, best_E = int(inl_lo.sum()), inl_lo, E_lo
                 except ValueError:
                     pass
             w = best_count / n
@@ -217,12 +287,21 @@ def essential_ransac(x1, x2, threshold: float, iterations: int = 1000,
                                                np.log(1 - confidence) / np.log(1 - good))
     if best_count < 8:
         raise ValueError("x1/x2: no hypothesis had 8 inliers; raise threshold or check the matches")
-    E = essential_eight_point(a[best_mask], b[best_mask])
-    inliers = sampson_distance(E, a, b) < thr2
-    if inliers.sum() >= 8:
-        E = essential_eight_point(a[inliers], b[inliers])
-        inliers = sampson_distance(E, a, b) < thr2
-    return E, inliers
+    # final estimate: the linear fit of the inliers refined on the Sampson error, re-selected;
+    # a refit that explains fewer correspondences than the best hypothesis is not taken
+    E, inliers = best_E, best_mask
+    try:
+        E_fit = refine_essential(essential_eight_point(a[best_mask], b[best_mask]),
+                                 a[best_mask], b[best_mask])
+        for _ in range(2):
+            inl_fit = sampson_distance(E_fit, a, b) < thr2
+            if inl_fit.sum() < inliers.sum():
+                break
+            E, inliers = E_fit, inl_fit
+            E_fit = refine_essential(E_fit, a[inl_fit], b[inl_fit])
+    except ValueError:
+        pass
+    return _sign_normalise(E), inliers
 
 
 def decompose_essential(E) -> list[tuple[np.ndarray, np.ndarray]]:

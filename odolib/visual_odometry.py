@@ -504,6 +504,7 @@ class DirectVOConfig:
 
     levels: pyramid levels; weights: ``"t"`` (Kerl et al. 2013), ``"huber"`` or ``"none"``;
     semi_dense: only high-gradient pixels (``min_gradient`` grey levels / px);
+    stride: use every stride-th pixel in each direction at the finest level (sub-sampling);
     finest_level: 1 stops at half resolution (about 4x faster);
     max_iterations: Gauss-Newton iterations per level;
     constant_velocity: initialise each frame with the previous frame's motion (else identity);
@@ -515,6 +516,7 @@ class DirectVOConfig:
     weights: str = "t"
     semi_dense: bool = False
     min_gradient: float = 8.0
+    stride: int = 1
     finest_level: int = 0
     max_iterations: int = 20
     constant_velocity: bool = True
@@ -559,9 +561,10 @@ class DirectVO:
         T, info = direct_align(g0, d0, gray, self.K, T_init=T0, levels=cfg.levels,
                                max_iterations=cfg.max_iterations, weights=cfg.weights,
                                semi_dense=cfg.semi_dense, min_gradient=cfg.min_gradient,
-                               finest_level=cfg.finest_level, return_info=True)
+                               stride=cfg.stride, finest_level=cfg.finest_level, return_info=True)
         bad = cfg.max_rmse is not None and not (info.final_rmse <= cfg.max_rmse)
         bad = bad or not _plausible(T, cfg.max_translation, cfg.max_rotation_deg)
+        bad = bad or sum(info.iterations) == 0       # no level had enough usable pixels
         self.inliers.append(int(info.pixels[-1]) if info.pixels else 0)
         # 3. chain
         self.failed.append(self._chain.add(None if bad else T))
