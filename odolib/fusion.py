@@ -48,7 +48,7 @@ from .motion_models import unicycle_jacobian, unicycle_model
 from .validation import as_array, as_timestamps
 
 __all__ = ["FusionConfig", "PlanarEKF", "Measurement", "measurement_events", "FusionResult",
-           "run_filter", "ekf_fusion", "HeadingStream", "RelativeStream"]
+           "run_filter", "ekf_fusion", "HeadingStream", "RelativeStream", "absolute_errors"]
 
 
 @dataclass(frozen=True)
@@ -411,3 +411,41 @@ def ekf_fusion(sequence, pose0, config: FusionConfig | None = None, headings: He
     n = 4 if config.gyro_bias else 3
     x0 = np.concatenate([pose0, [0.0]]) if n == 4 else pose0
     return run_filter(inputs, events, x0, _initial_covariance(config, n), config)
+
+
+# --------------------------------------------------------------------------------------------
+# Evaluation against ground truth
+# --------------------------------------------------------------------------------------------
+
+def absolute_errors(ground_truth, t, xy=None, rpy=None) -> dict[str, np.ndarray]:
+    """Errors of an estimate against a ground-truth trajectory, per axis, at the estimate's times.
+
+    ground_truth: a Trajectory of ``T_w_b`` (e.g. ``sequence.ground_truth``); t: (N,) times of
+    the estimate [s] (inside the ground truth's span); xy: (N,2) estimated positions [m] or None;
+    rpy: (N,3) estimated roll, pitch, yaw [rad] or None (a column of NaN = not estimated).
+    Returns {"x", "y"} [m] and {"roll", "pitch", "yaw"} [rad, wrapped into (−π, π]]: signed
+    errors estimate − truth (positions and yaw linearly interpolated in time, roll and pitch of
+    the nearest ground-truth pose) for what was given. The thesis seed's table reports the mean
+    of their absolute values.
+    """
+    t = as_array("t", t, ndim=1)
+    gt_t = ground_truth.timestamps
+    if t.min() < gt_t[0] - 1e-6 or t.max() > gt_t[-1] + 1e-6:
+        raise ValueError(f"t: times must lie inside the ground truth's span [{gt_t[0]:.3f}, {gt_t[-1]:.3f}] s")
+    P = ground_truth.poses
+    out: dict[str, np.ndarray] = {}
+    if xy is not None:
+        xy = as_array("xy", xy, shape=(len(t), 2))
+        out["x"] = xy[:, 0] - np.interp(t, gt_t, P[:, 0, 3])
+        out["y"] = xy[:, 1] - np.interp(t, gt_t, P[:, 1, 3])
+    if rpy is not None:
+        rpy = as_array("rpy", rpy, shape=(len(t), 3), finite=False)
+        R = P[:, :3, :3]
+        yaw = np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
+        idx = np.clip(np.searchsorted(gt_t, t), 0, len(gt_t) - 1)
+        roll = np.arctan2(R[idx, 2, 1], R[idx, 2, 2])
+        pitch = np.arcsin(np.clip(-R[idx, 2, 0], -1.0, 1.0))
+        for k, (name, truth) in enumerate((("roll", roll), ("pitch", pitch), ("yaw", np.interp(t, gt_t, yaw)))):
+            if np.all(np.isfinite(rpy[:, k])):
+                out[name] = wrap_angle(rpy[:, k] - truth)
+    return out

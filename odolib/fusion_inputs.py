@@ -237,14 +237,15 @@ def _vo_cache_file(sequence, config, half: bool, stride: int) -> Path:
     return data_root() / "derived" / f"{sequence.name}-vo-{digest}.npz"
 
 
-def camera_odometry(sequence, config=None, half: bool = True, stride: int = 1,
+def camera_odometry(sequence, config=None, half: bool | None = None, stride: int = 1,
                     cache: bool = True) -> CameraOdometry:
     """Feature-based RGB-D visual odometry (``odolib.visual_odometry.FeatureVO``, module m04)
     over a sequence's camera, as body-frame increments for a fusion filter.
 
     sequence: a Sequence with ``rgbd`` and the extrinsic ``T_b_camera`` (e.g. ``lab-robot``);
     config: ``FeatureVOConfig`` (default: its defaults); half: run on half-resolution images
-    (four times faster, what the lecture uses); stride: use every stride-th frame;
+    (four times faster; None: only if the images are 640 px wide or more); stride: use every
+    stride-th frame;
     cache: read/write the result under ``$ODOLIB_DATA/derived`` (keyed by the sequence's
     version stamp and the settings), since the run takes about a minute.
     """
@@ -257,6 +258,8 @@ def camera_odometry(sequence, config=None, half: bool = True, stride: int = 1,
     config = config or FeatureVOConfig()
     T_b_c = sequence.extrinsic("T_b_camera")
     rgbd = sequence.rgbd
+    if half is None:
+        half = rgbd.camera.width >= 640
     idx = np.arange(0, len(rgbd), int(stride))
     path = _vo_cache_file(sequence, config, half, int(stride)) if cache else None
     if path is not None and path.is_file():

@@ -307,3 +307,28 @@ def test_drives_are_deterministic():
     assert a.without_ground_truth().ground_truth is None
     with pytest.raises(ValueError, match="duration"):
         simulate_drive(1, duration=5.0)
+
+
+def test_absolute_errors_recover_known_offsets():
+    from odolib.fusion import absolute_errors
+    from odolib.geometry import rpy_to_matrix
+    from odolib.trajectory import Trajectory
+
+    t = np.linspace(0.0, 10.0, 1001)
+    poses = np.tile(np.eye(4), (len(t), 1, 1))
+    yaw = 0.7 * t                                    # several turns: the yaw must be unwrapped
+    for k in range(len(t)):
+        poses[k, :3, :3] = rpy_to_matrix(0.01, -0.02, yaw[k])
+        poses[k, :3, 3] = [np.cos(t[k]), np.sin(t[k]), 0.0]
+    gt = Trajectory(t, poses)
+    te = np.linspace(0.05, 9.95, 77)
+    xy = np.column_stack([np.cos(te) + 0.1, np.sin(te) - 0.2])
+    rpy = np.column_stack([np.full(len(te), 0.01 + 0.003), np.full(len(te), np.nan), 0.7 * te - 0.05])
+    e = absolute_errors(gt, te, xy, rpy)
+    assert set(e) == {"x", "y", "roll", "yaw"}                # a NaN column is "not estimated"
+    np.testing.assert_allclose(e["x"], 0.1, atol=1e-4)
+    np.testing.assert_allclose(e["y"], -0.2, atol=1e-4)
+    np.testing.assert_allclose(e["roll"], 0.003, atol=1e-9)
+    np.testing.assert_allclose(e["yaw"], -0.05, atol=1e-9)
+    with pytest.raises(ValueError, match="t"):
+        absolute_errors(gt, [11.0], [[0.0, 0.0]])

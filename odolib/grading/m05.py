@@ -163,6 +163,25 @@ def _asymmetric(got, exp, case) -> bool:
         return False
 
 
+def _short_form_detect(got, exp, case) -> bool:
+    """The P of either short form, symmetrised or not, in the case where it differs from Joseph."""
+    try:
+        P = np.asarray(got[1], dtype=float)
+        Ps = _short_form(*case.args)[1]
+        x, P0, z, H, R = map(_np, case.args)
+        H = H.reshape(-1, x.size)
+        S = H @ P0 @ H.T + R.reshape(H.shape[0], H.shape[0])
+        K = P0 @ H.T @ np.linalg.inv(S)
+        candidates = [Ps, P0 - K @ S @ K.T]
+        ref = filters.kf_update(*case.args)[1]
+        for C in candidates:
+            if np.allclose(P, C, rtol=1e-9, atol=0) and not np.allclose(C, ref, rtol=1e-3, atol=0):
+                return True
+        return False
+    except Exception:
+        return False
+
+
 def _short_form(x, P, z, H, R):
     x, P, z, H, R = map(_np, (x, P, z, H, R))
     H = H.reshape(-1, x.size)
@@ -241,6 +260,8 @@ register(Exercise(
         Mistake("the short form P⁺ = (I − KH) P (or P − K S Kᵀ) loses its digits when a precise measurement "
                 "meets a large P; the Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ does not.",
                 wrong=lambda x, P, z, H, R: (lambda xp: (xp[0], 0.5 * (xp[1] + xp[1].T)))(_short_form(x, P, z, H, R))),
+        Mistake("the short form P⁺ = (I − KH) P (or P − K S Kᵀ) loses its digits when a precise measurement "
+                "meets a large P; the Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ does not.", detect=_short_form_detect),
         Mistake("P⁺ is not exactly symmetric: rounding in the matrix products leaves tiny asymmetries that grow "
                 "over thousands of steps; return ½(P + Pᵀ).", detect=_asymmetric),
     ],
