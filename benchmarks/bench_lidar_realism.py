@@ -12,10 +12,10 @@ KITTI-style drift next to the ground truth:
   ``kitti_drift``, the devkit's definition) must be at most 1.0 % (real KITTI: ~0.5 %);
   checked against ``kiss_icp.metrics.sequence_error`` on the same poses;
 * campus-drive-flat: the ring pattern of the scans on perfectly flat ground pulls
-  point-to-point ICP towards zero motion, so KISS-ICP undershoots the path length; the
-  effect is strongest while the car drives off (the first 10 s, printed separately): at
-  cruise speed KISS-ICP's local map holds ground points from many positions, which hides the
-  rings again.
+  point-to-point ICP towards zero motion, so KISS-ICP undershoots the path length (the
+  first 10 s, the car driving off, are printed separately: the effect starts there).
+  Measured (64 x 1024 scans): campus-drive 0.116 % drift, path within 0.3 %; campus-drive-flat
+  4 % of the path (KISS-ICP stalls).
 """
 
 from __future__ import annotations

@@ -1,8 +1,7 @@
 """KISS-ICP on simulated LiDAR behaves as on real data (short sub-sequences; the full-length
 figures are in benchmarks/bench_lidar_realism.py): with terrain relief it tracks the motion;
 on perfectly flat ground through the open campus the ring pattern of the scans pulls it
-towards zero motion while the car drives off (at cruise speed KISS-ICP's local map, filled
-from many positions, hides the rings again)."""
+towards zero motion (the test looks at the car driving off, where the effect is strongest)."""
 
 import numpy as np
 import pytest

@@ -14,9 +14,9 @@ name                   content
 ``campus-drive-flat``  the first 30 s of the same drive (driving off, the first corner, the
                        east street; ~190 m) on perfectly flat ground (no relief, hill or
                        curbs) through an open campus (the buildings and trees, no parked cars
-                       or street furniture): the ring pattern of the scans biases
-                       point-to-point ICP towards zero motion (KISS-ICP undershoots by tens of
-                       per cent while driving off; frame-to-frame ICP all the way)
+                       or street furniture): the ring pattern of the scans pulls
+                       point-to-point ICP towards zero motion (measured: KISS-ICP estimates 4 %
+                       of the 189 m; on the relief of ``campus-drive`` it is within 0.3 %)
 ``lab-robot``          a differential-drive robot for 120 s in a 10 m x 10 m lab: wheel encoders
                        100 Hz, IMU 200 Hz, magnetometer 50 Hz, RGB-D camera 10 Hz at 320 x 240
                        (TUM RGB-D layout in ``rgbd/``), ground truth 200 Hz; no GNSS indoors
