@@ -21,7 +21,8 @@ def describe(value, max_chars: int = 400) -> str:
         else:
             text = repr(value)
     elif isinstance(value, tuple):
-        text = "(" + ", ".join(describe(v, max_chars) for v in value) + ")"
+        share = max(60, max_chars // max(len(value), 1))
+        text = "(" + ", ".join(_compact(v, share) for v in value) + ")"
     elif isinstance(value, float):
         text = f"{value:.6g}"
     else:
@@ -29,6 +30,15 @@ def describe(value, max_chars: int = 400) -> str:
     if len(text) > max_chars:
         text = text[: max_chars - 5] + " ..."
     return text
+
+
+def _compact(value, max_chars: int) -> str:
+    """A part of a tuple: large arrays by shape and range, the rest in full (shortened)."""
+    if isinstance(value, np.ndarray) and value.size > 12 and value.dtype.kind in "fciub":
+        finite = value[np.isfinite(value)] if value.dtype.kind in "fc" else value
+        rng = f", values {finite.min():.4g} .. {finite.max():.4g}" if finite.size else ""
+        return f"<{'x'.join(map(str, value.shape))} array{rng}>"
+    return describe(value, max_chars).replace("\n", " ")
 
 
 def _as_float_array(value, what: str):
