@@ -17,6 +17,7 @@ dependencies:
   - nbformat>=5.9
   - nbclient>=0.10
   - tqdm>=4.66
+  - pyyaml>=6
   - pytest>=8
   - hypothesis>=6.100
   - pytest-xdist>=3.5
