@@ -40,8 +40,8 @@ help:
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --upgrade pip
-	$(BIN)/python -m pip install -e '.[test,book]'
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[test,book]'
 	rm -f $(VENV)/.installed-*
 	touch $@
 
@@ -53,10 +53,9 @@ lab: setup
 # Every named sequence of the simulator, generated once into $(ODOLIB_DATA) (later runs read the
 # cache); make test does this first so that no lecture's time budget pays for data generation.
 data: setup
-	$(BIN)/python -c "from odolib.sim.sequences import list_sequences; print(*list_sequences())" \
-	  | tr ' ' '\n' | while read -r name; do \
-	      start=$$(date +%s); $(BIN)/odolib data path $$name >/dev/null || exit 1; \
-	      echo "data: $$name ready ($$(( $$(date +%s) - start )) s)"; done
+	@$(BIN)/python -c "from odolib.sim.sequences import list_sequences; print(*list_sequences(), sep='\n')" \
+	  | xargs -P $(JOBS) -I NAME sh -c 'start=$$(date +%s); "$(BIN)/odolib" data path NAME >/dev/null \
+	      && echo "data: NAME ready ($$(( $$(date +%s) - start )) s)"'
 
 test: setup data
 	$(BIN)/python -m pytest -n $(JOBS) --dist loadgroup --durations=15 $(PYTEST_ARGS)
