@@ -38,7 +38,7 @@ from .sampling import voxel_downsample
 from .validation import as_points
 from .voxel_map import VoxelHashMap
 
-__all__ = ["LidarOdometryConfig", "LidarOdometry", "lidar_odometry", "crop_range"]
+__all__ = ["LidarOdometryConfig", "LidarOdometry", "lidar_odometry", "crop_range", "kiss_icp_odometry", "run_sequence"]
 
 
 @dataclass(frozen=True)
@@ -192,3 +192,82 @@ def lidar_odometry(scans: Iterable, config: LidarOdometryConfig | None = None, *
     if not odom.poses.size:
         raise ValueError("scans: expected at least one scan")
     return odom.poses
+
+
+def kiss_icp_odometry(scans: Iterable, voxel_size: float = 1.0, max_range: float = 100.0) -> np.ndarray:
+    """KISS-ICP (the ``kiss-icp`` package) on the same kind of input: (N,4,4) poses T_0_k.
+
+    Deskewing is off (the course's scans are unskewed) and the voxel size is set explicitly
+    (KISS-ICP's command line takes max_range / 100). The peer of :func:`lidar_odometry`.
+    """
+    from kiss_icp.config import KISSConfig
+    from kiss_icp.kiss_icp import KissICP
+
+    cfg = KISSConfig()
+    cfg.mapping.voxel_size = float(voxel_size)
+    cfg.data.max_range = float(max_range)
+    cfg.data.deskew = False
+    odom = KissICP(cfg)
+    poses = []
+    for scan in scans:
+        arr = np.array(scan, dtype=np.float64)[:, :3]      # a writable float64 copy for pybind
+        odom.register_frame(arr, np.array([]))
+        poses.append(odom.last_pose.copy())
+    return np.array(poses)
+
+
+def run_sequence(name: str = "campus-drive", first: int = 0, end: int | None = None,
+                 method: str = "odolib", cache: bool = True, refresh: bool = False,
+                 compute: bool = True) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Run a LiDAR odometry on scans ``first..end-1`` of a named simulator sequence.
+
+    method: "odolib" (:func:`lidar_odometry`, default config) or "kiss-icp"
+    (:func:`kiss_icp_odometry`). cache: reuse / store the result in the data folder
+    (``<data root>/.results/``, keyed by the sequence's version stamp, the range and the method),
+    so that a lecture can show a long run without paying for it; a read-only data folder just
+    means no caching. refresh: run anyway and overwrite the cached result (a benchmark).
+    compute: if False, return None instead of running when there is no cached result.
+
+    Returns ``(poses, ground_truth, seconds_per_scan)``: (N,4,4) estimated and true LiDAR poses in
+    the first used scan's frame, and the mean time per scan of the run that made the result
+    (measured when it ran, on that machine; reading the scans from disk included).
+    """
+    import hashlib
+    import json
+    import time
+
+    from .sim.sequences import load_sequence, sequence_path
+
+    if method not in ("odolib", "kiss-icp"):
+        raise ValueError(f"method: expected 'odolib' or 'kiss-icp', got {method!r}")
+    seq = load_sequence(name)
+    lidar = seq.lidar
+    if lidar is None:
+        raise ValueError(f"name: the sequence {name!r} has no LiDAR")
+    end = len(lidar) if end is None else int(end)
+    if not 0 <= first < end <= len(lidar):
+        raise ValueError(f"first, end: expected 0 <= first < end <= {len(lidar)}, got {first}, {end}")
+    gt = lidar.lidar_poses.poses[first:end]
+    gt = invert_pose(gt[0]) @ gt
+    folder = sequence_path(name)
+    stamp = (folder / ".odolib-sequence.json").read_text() if (folder / ".odolib-sequence.json").exists() else ""
+    key = json.dumps([stamp, first, end, method, "lidar-odometry-1"])
+    path = folder.parent / ".results" / f"{name}-{method}-{first}-{end}-{hashlib.sha1(key.encode()).hexdigest()[:12]}.npz"
+    if cache and not refresh and path.is_file():
+        data = np.load(path)
+        return data["poses"], gt, float(data["seconds_per_scan"])
+    if not compute:
+        return None
+    scans = (lidar.points(i) for i in range(first, end))
+    start = time.perf_counter()
+    poses = lidar_odometry(scans) if method == "odolib" else kiss_icp_odometry(scans)
+    seconds = (time.perf_counter() - start) / (end - first)
+    if cache:
+        try:
+            path.parent.mkdir(exist_ok=True)
+            tmp = path.with_name(path.stem + ".tmp.npz")
+            np.savez(tmp, poses=poses, seconds_per_scan=seconds)
+            tmp.replace(path)
+        except OSError:
+            pass
+    return poses, gt, seconds

@@ -1,6 +1,6 @@
 """Point subsets: fewer points for registration (Rusinkiewicz & Levoy 2001, sec. 3).
 
-A 64-beam scan has ~10^5 points; ICP needs far fewer, but *which* ones matters:
+A 64-beam scan has 10^4 to 10^5 points; ICP needs far fewer, but *which* ones matters:
 
 * ``uniform_subsample``  -- every s-th point in the scan's order (cheap; keeps the ring pattern).
 * ``random_subsample``   -- n points drawn without replacement (seeded).

@@ -100,14 +100,12 @@ def test_gauss_newton_steps_converge_to_the_svd_solution():
 
 
 def test_point_to_plane_step_is_exact_to_first_order():
-    rng = np.random.default_rng(15)
     q = room_scene(2000, seed=16)
     n = estimate_normals(q, k=10)
     dT = random_pose(1e-4, 1e-4, seed=17)
     p = g.transform_points(g.invert_pose(dT), q)                   # p moved back by a tiny dT
     est = point_to_plane_step(p, q, n)
     assert max(_errors(est, dT)) < 1e-7
-    del rng
 
 
 def test_robust_registration_matches_kiss_icp():

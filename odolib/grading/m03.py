@@ -962,20 +962,10 @@ def lidar_segment(group: str = "basic") -> tuple[list, np.ndarray]:
     return [s.copy() for s in scans], gt.copy()
 
 
-def kiss_icp_poses(scans, voxel_size: float = 1.0, max_range: float = 100.0) -> np.ndarray:
-    """KISS-ICP (the ``kiss-icp`` package, deskewing off) on a list of scans: (N,4,4) poses."""
-    from kiss_icp.config import KISSConfig
-    from kiss_icp.kiss_icp import KissICP
-    cfg = KISSConfig()
-    cfg.mapping.voxel_size = voxel_size
-    cfg.data.max_range = max_range
-    cfg.data.deskew = False
-    odom = KissICP(cfg)
-    poses = []
-    for s in scans:
-        odom.register_frame(np.array(s, dtype=np.float64), np.array([]))   # a writable copy
-        poses.append(odom.last_pose.copy())
-    return np.array(poses)
+def kiss_icp_poses(scans) -> np.ndarray:
+    """KISS-ICP's poses on a list of scans (``odolib.lidar_odometry.kiss_icp_odometry``)."""
+    from ..lidar_odometry import kiss_icp_odometry
+    return kiss_icp_odometry(scans)
 
 
 def _kiss_cache_file(group: str):
