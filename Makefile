@@ -56,6 +56,7 @@ data: setup
 	@$(BIN)/python -c "from odolib.sim.sequences import list_sequences; print(*list_sequences(), sep='\n')" \
 	  | xargs -P $(JOBS) -I NAME sh -c 'start=$$(date +%s); "$(BIN)/odolib" data path NAME >/dev/null \
 	      && echo "data: NAME ready ($$(( $$(date +%s) - start )) s)"'
+	@$(BIN)/python -m odolib.grading.warm
 
 test: setup data
 	$(BIN)/python -m pytest -n $(JOBS) --dist loadgroup --durations=15 $(PYTEST_ARGS)

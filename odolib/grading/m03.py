@@ -1007,6 +1007,12 @@ def kiss_icp_drift(group: str) -> float:
     return drift
 
 
+def warm_cache() -> None:
+    """Compute and store KISS-ICP's drift on both graded segments (``odolib.grading.warm``)."""
+    for group in LIDAR_SEGMENTS:
+        kiss_icp_drift(group)
+
+
 def _lo_verify(group: str):
     def verify(got):
         scans, gt = _segment(group)
