@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["describe", "compare_arrays", "compare_angles", "compare_scalar", "compare_tuple",
+__all__ = ["describe", "result_array", "compare_arrays", "compare_angles", "compare_scalar", "compare_tuple",
            "compare_rotations"]
 
 
@@ -41,22 +41,23 @@ def _compact(value, max_chars: int) -> str:
     return describe(value, max_chars).replace("\n", " ")
 
 
-def _as_float_array(value, what: str):
+def result_array(got, what: str = "your result") -> tuple[np.ndarray | None, str | None]:
+    """The student's result as a float array, or ``(None, problem)``: a missing ``return``
+    (None) or something that is not numbers. The first step of every comparer."""
+    if got is None:
+        return None, "your function returned None (a missing `return`?)"
     try:
-        arr = np.asarray(value, dtype=float)
+        return np.asarray(got, dtype=float), None
     except (TypeError, ValueError):
-        return None, f"{what} is {type(value).__name__}, not an array of numbers"
-    return arr, None
+        return None, f"{what} is {type(got).__name__}, not an array of numbers"
 
 
 def compare_arrays(got, expected, atol: float = 1e-8, rtol: float = 1e-6) -> str | None:
     """Same shape and ``|got - expected| <= atol + rtol |expected|`` everywhere."""
-    if got is None:
-        return "your function returned None (a missing `return`?)"
-    exp = np.asarray(expected, dtype=float)
-    arr, problem = _as_float_array(got, "your result")
+    arr, problem = result_array(got)
     if problem:
         return problem
+    exp = np.asarray(expected, dtype=float)
     if arr.shape != exp.shape:
         return f"shape {arr.shape} instead of {exp.shape}"
     if not np.all(np.isfinite(arr)):
@@ -73,9 +74,7 @@ def compare_arrays(got, expected, atol: float = 1e-8, rtol: float = 1e-6) -> str
 
 def compare_scalar(got, expected, atol: float = 1e-8, rtol: float = 1e-6) -> str | None:
     """A single number."""
-    if got is None:
-        return "your function returned None (a missing `return`?)"
-    arr, problem = _as_float_array(got, "your result")
+    arr, problem = result_array(got)
     if problem:
         return problem
     if arr.size != 1:
@@ -85,12 +84,10 @@ def compare_scalar(got, expected, atol: float = 1e-8, rtol: float = 1e-6) -> str
 
 def compare_angles(got, expected, atol: float = 1e-8) -> str | None:
     """Angles [rad] that agree modulo 2π (so -π and π are equal)."""
-    if got is None:
-        return "your function returned None (a missing `return`?)"
-    exp = np.asarray(expected, dtype=float)
-    arr, problem = _as_float_array(got, "your result")
+    arr, problem = result_array(got)
     if problem:
         return problem
+    exp = np.asarray(expected, dtype=float)
     if arr.shape != exp.shape:
         return f"shape {arr.shape} instead of {exp.shape}"
     if not np.all(np.isfinite(arr)):

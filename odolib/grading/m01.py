@@ -24,7 +24,7 @@ import numpy as np
 
 from ..geodesy import geodetic_to_enu
 from ..proprioceptive import imu_dead_reckoning_2d, integrate_yaw_rate, wheel_odometry
-from .compare import compare_arrays
+from .compare import compare_arrays, result_array
 from .core import Case, Exercise, Mistake, register
 
 PI = np.pi
@@ -67,13 +67,10 @@ def compare_planar_poses(got, expected, atol: float = 1e-8, rtol: float = 1e-8,
     """(N,3) rows [x, y, theta]: positions within ``atol + rtol |expected|`` [m], headings
     within ``atol_theta`` [rad] modulo 2π. The message names the first pose that differs (dead
     reckoning errors accumulate, so the first difference is where the bug acts)."""
-    if got is None:
-        return "your function returned None (a missing `return`?)"
+    arr, problem = result_array(got)
+    if problem:
+        return problem
     exp = np.asarray(expected, dtype=float)
-    try:
-        arr = np.asarray(got, dtype=float)
-    except (TypeError, ValueError):
-        return f"your result is {type(got).__name__}, not an array of numbers"
     if arr.shape != exp.shape:
         if arr.shape == exp.shape[::-1] and exp.ndim == 2:
             return f"shape {arr.shape} instead of {exp.shape}: return one row [x, y, theta] per sample"

@@ -308,8 +308,9 @@ def _compare_ransac(got, exp):
     ], ["R", "t", "inliers"])
 
 
-def _ransac_variant(src, dst, threshold, iterations=200, seed=None, *, refit=True, squared=False):
-    """A plain RANSAC with a slip switched on (the mistake models)."""
+def ransac_variant(src, dst, threshold, iterations=200, seed=None, *, refit=True, squared=False):
+    """A plain RANSAC with a slip switched on (the mistake models of m02 and m04): no final
+    refit, or the squared residual compared with the threshold. Returns (R, t, inliers)."""
     X, Y = np.asarray(src, float), np.asarray(dst, float)
     rng = np.random.default_rng(seed)
 
@@ -328,7 +329,7 @@ def _ransac_variant(src, dst, threshold, iterations=200, seed=None, *, refit=Tru
         if best is None or inl.sum() > best[2].sum():
             best = (R, t, inl)
     R, t, inl = best
-    if refit:
+    if refit and inl.sum() >= 3:
         R, t, _ = umeyama(X[inl], Y[inl])
         inl = inliers_of(R, t)
     return R, t, inl
@@ -378,11 +379,11 @@ register(Exercise(
         Mistake(UMEYAMA_REFLECTS, detect=_ransac_reflects),
         Mistake(ALL_POINTS, wrong=_all_points),
         Mistake(ALL_POINTS, detect=_like_all_points),
-        Mistake(NO_REFIT, wrong=functools.partial(_ransac_variant, refit=False)),
+        Mistake(NO_REFIT, wrong=functools.partial(ransac_variant, refit=False)),
         Mistake(NO_REFIT, detect=_like_no_refit),
         Mistake("the inlier test compares the squared distance with the threshold: a pair is an "
                 "inlier when |dstᵢ − (R srcᵢ + t)| < threshold, the distance in the units of the "
-                "points.", wrong=functools.partial(_ransac_variant, squared=True)),
+                "points.", wrong=functools.partial(ransac_variant, squared=True)),
     ],
     shortcuts=["odolib.alignment.ransac_rigid", "odolib.alignment.umeyama",
                "odolib.alignment.align_trajectory", "cv2.estimateAffine3D",

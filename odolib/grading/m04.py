@@ -24,6 +24,7 @@ from ..alignment import umeyama
 from ..geometry import invert_pose, rot_x, rot_y, rot_z, rotation_angle, se3, so3_exp
 from .compare import compare_arrays
 from .core import Case, Exercise, Mistake, register
+from .m02 import ransac_variant
 
 KINECT = np.array([[525.0, 0.0, 319.5], [0.0, 525.0, 239.5], [0.0, 0.0, 1.0]])
 NONSQUARE = np.array([[480.0, 0.0, 322.0], [0.0, 540.0, 236.0], [0.0, 0.0, 1.0]])
@@ -484,29 +485,9 @@ def _compare_rgbd(got, exp, atol: float = 1e-6) -> str | None:
     return _compare_inliers(inl, exp[1])
 
 
-def _rgbd_variant(pts_ref, pts_cur, threshold=0.05, iterations=500, seed=0, *, refit=True,
-                  squared=False):
-    X, Y = np.asarray(pts_ref, float), np.asarray(pts_cur, float)
-    rng = np.random.default_rng(seed)
-
-    def inliers_of(R, t):
-        r = np.linalg.norm(Y - (X @ R.T + t), axis=1)
-        return (r * r if squared else r) < threshold
-
-    best = None
-    for _ in range(int(iterations)):
-        s = rng.choice(len(X), 3, replace=False)
-        try:
-            R, t, _ = umeyama(X[s], Y[s])
-        except ValueError:
-            continue
-        inl = inliers_of(R, t)
-        if best is None or inl.sum() > best[2].sum():
-            best = (R, t, inl)
-    R, t, inl = best
-    if refit and inl.sum() >= 3:
-        R, t, _ = umeyama(X[inl], Y[inl])
-        inl = inliers_of(R, t)
+def _rgbd_variant(pts_ref, pts_cur, threshold=0.05, iterations=500, seed=0, **slips):
+    """m02's RANSAC with a slip (no refit, squared threshold), returning (T_cur_ref, inliers)."""
+    R, t, inl = ransac_variant(pts_ref, pts_cur, threshold, iterations, seed, **slips)
     return se3(R, t), inl
 
 

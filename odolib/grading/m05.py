@@ -23,7 +23,7 @@ import numpy as np
 from .. import consistency, filters, fusion, madgwick, motion_models
 from ..fusion_runs import simulate_drive
 from ..geometry import quat_multiply, wrap_angle
-from .compare import compare_arrays, compare_scalar, compare_tuple, describe
+from .compare import compare_arrays, compare_scalar, compare_tuple, describe, result_array
 from .core import Case, Exercise, Mistake, register
 
 PI = np.pi
@@ -274,12 +274,9 @@ register(Exercise(
 
 def _compare_state(got, exp) -> str | None:
     """[x, y, θ]: positions to 1e-9 m, the heading modulo 2π."""
-    if got is None:
-        return "your function returned None (a missing `return`?)"
-    try:
-        g = np.asarray(got, dtype=float)
-    except (TypeError, ValueError):
-        return f"your result is {type(got).__name__}, not an array of numbers"
+    g, problem = result_array(got)
+    if problem:
+        return problem
     e = np.asarray(exp, dtype=float)
     if g.shape != e.shape:
         return f"shape {g.shape} instead of {e.shape}: return the state [x, y, θ]"
@@ -503,12 +500,9 @@ register(Exercise(
 
 def _compare_quat(got, exp) -> str | None:
     """Unit quaternions equal to 1e-9 (q and −q are the same rotation)."""
-    if got is None:
-        return "your function returned None (a missing `return`?)"
-    try:
-        g = np.asarray(got, dtype=float)
-    except (TypeError, ValueError):
-        return f"your result is {type(got).__name__}, not an array of numbers"
+    g, problem = result_array(got)
+    if problem:
+        return problem
     e = np.asarray(exp, dtype=float)
     if g.shape != (4,):
         return f"shape {g.shape} instead of (4,): return the quaternion [w, x, y, z]"
