@@ -361,6 +361,19 @@ class _Chain:
 # RGB-D feature-based odometry
 # ------------------------------------------------------------------------------------------
 
+class _TimedRun:
+    """``run(frames)``: track (gray, depth) pairs in order and measure the time of each."""
+
+    def run(self, frames) -> VOResult:
+        """Process (gray, depth) pairs in order; per-frame times are measured."""
+        secs = []
+        for gray, depth in frames:
+            t0 = time.perf_counter()
+            self.track(gray, depth)
+            secs.append(time.perf_counter() - t0)
+        return self.result(secs)
+
+
 @dataclass
 class FeatureVOConfig:
     """Settings of :class:`FeatureVO` (defaults for a 640x480 / 320x240 RGB-D camera).
@@ -400,7 +413,7 @@ class FeatureVOConfig:
             raise ValueError(f"motion: expected '3d-3d' or '3d-2d', got {self.motion!r}")
 
 
-class FeatureVO:
+class FeatureVO(_TimedRun):
     """Frame-to-frame RGB-D visual odometry from image features.
 
     K: (3,3) intrinsics of the (undistorted) images; config: :class:`FeatureVOConfig`;
@@ -484,14 +497,6 @@ class FeatureVO:
         return VOResult(self.poses, np.zeros(n) if seconds is None else np.asarray(seconds, float),
                         np.array(self.inliers), np.array(self.failed), np.array(self.matches))
 
-    def run(self, frames) -> VOResult:
-        """Process (gray, depth) pairs in order; per-frame times are measured."""
-        secs = []
-        for gray, depth in frames:
-            t0 = time.perf_counter()
-            self.track(gray, depth)
-            secs.append(time.perf_counter() - t0)
-        return self.result(secs)
 
 
 # ------------------------------------------------------------------------------------------
@@ -525,7 +530,7 @@ class DirectVOConfig:
     max_rotation_deg: float = 20.0
 
 
-class DirectVO:
+class DirectVO(_TimedRun):
     """Frame-to-frame dense (or semi-dense) RGB-D odometry by photometric alignment.
 
     K: (3,3) intrinsics; config: :class:`DirectVOConfig`; T_w_c0: pose of the first frame.
@@ -576,13 +581,6 @@ class DirectVO:
         return VOResult(self.poses, np.zeros(n) if seconds is None else np.asarray(seconds, float),
                         np.array(self.inliers), np.array(self.failed))
 
-    def run(self, frames) -> VOResult:
-        secs = []
-        for gray, depth in frames:
-            t0 = time.perf_counter()
-            self.track(gray, depth)
-            secs.append(time.perf_counter() - t0)
-        return self.result(secs)
 
 
 # ------------------------------------------------------------------------------------------
