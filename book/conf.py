@@ -49,6 +49,9 @@ nb_merge_streams = True
 # Kernels started by myst-nb inherit this: plots inline, as in JupyterLab (make exports MPLBACKEND=Agg).
 os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
 nb_number_source_lines = False
+# No widget manager from a CDN (the site loads nothing from the network): interactive outputs
+# (e.g. m03's iteration slider) need a live kernel; the lectures draw a static figure next to them.
+nb_ipywidgets_js = {}
 
 # --- Citations: one bibliography ----------------------------------------------------------------
 bibtex_bibfiles = ["references.bib"]

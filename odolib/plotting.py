@@ -11,7 +11,7 @@ from typing import Mapping
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["COLORS", "color", "plot_topview", "plot_errors", "new_axes"]
+__all__ = ["COLORS", "color", "plot_topview", "plot_errors", "new_axes", "animation_html"]
 
 #: Colour of each source; the keys are what notebooks pass as ``kind``.
 COLORS: dict[str, str] = {
@@ -92,3 +92,25 @@ def plot_errors(t: np.ndarray, errors: Mapping[str, np.ndarray], ax=None, ylabel
     if title:
         ax.set_title(title)
     return ax
+
+
+# Unicode glyphs for the buttons of matplotlib's JavaScript animation player, which otherwise
+# takes its icons from the Font Awesome stylesheet of a CDN.
+_PLAYER_ICONS = {
+    "fa fa-minus": "&minus;", "fa fa-fast-backward": "&#x23EE;", "fa fa-step-backward": "&#x23F4;&#x2759;",
+    "fa fa-play fa-flip-horizontal": "&#x25C0;", "fa fa-pause": "&#x23F8;", "fa fa-play": "&#x25B6;",
+    "fa fa-step-forward": "&#x2759;&#x23F5;", "fa fa-fast-forward": "&#x23ED;", "fa fa-plus": "+",
+}
+
+
+def animation_html(anim) -> str:
+    """HTML of a matplotlib animation (``anim.to_jshtml()``) that works offline: the player's
+    Font Awesome stylesheet link is dropped and its icons become Unicode glyphs, so the book and
+    a notebook without network access show the same controls."""
+    import re
+
+    html = anim.to_jshtml()
+    html = re.sub(r'<link rel="stylesheet"\s+href="https?://[^"]*font-awesome[^"]*">', "", html)
+    for cls, glyph in _PLAYER_ICONS.items():
+        html = html.replace(f'<i class="{cls}"></i>', glyph)
+    return html
