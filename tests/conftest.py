@@ -39,6 +39,31 @@ def repo() -> Path:
     return REPO
 
 
+def timing(request, text: str) -> None:
+    """Record a measured time for the end-of-run summary (works with xdist workers, whose
+    prints are captured): ``timing(request, "lecture m00: 4.2 s (budget 60 s)")``."""
+    request.node.user_properties.append(("timing", text))
+    print(f"\n[{text}]")
+
+
+def pytest_terminal_summary(terminalreporter):
+    lines = []
+    for reports in terminalreporter.stats.values():
+        for rep in reports:
+            for key, value in getattr(rep, "user_properties", ()):
+                if key == "timing" and value not in lines:
+                    lines.append(value)
+    if not lines:
+        return
+    lines.sort()
+    terminalreporter.section("measured times (also in test-artifacts/timings.txt)")
+    for line in lines:
+        terminalreporter.write_line(line)
+    out = REPO / "test-artifacts"
+    out.mkdir(exist_ok=True)
+    (out / "timings.txt").write_text("\n".join(lines) + "\n")
+
+
 def pytest_collection_modifyitems(config, items):
     # Notebook tests are the slow ones: run them first so the two workers stay busy to the end.
     items.sort(key=lambda item: 0 if item.get_closest_marker("notebook") else 1)

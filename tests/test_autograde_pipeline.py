@@ -22,7 +22,7 @@ import pytest
 
 from ._nbgrader import (grade_id, load_known_wrong, make_course, nbg, notebooks, replace_function,
                         solved_from_release)
-from .conftest import MODULES
+from .conftest import MODULES, timing
 
 pytestmark = pytest.mark.notebook
 
@@ -135,8 +135,10 @@ def test_known_wrong_submission_loses_exactly_the_declared_points(graded):
     assert _lost(scores) == expected
 
 
-def test_autograde_time_per_submission(graded):
+def test_autograde_time_per_submission(graded, request):
     per_submission = graded["seconds"] / graded["n"]
+    timing(request, f"autograde {graded['module']}: {graded['n']} submissions in {graded['seconds']:.1f} s "
+                    f"({per_submission:.1f} s per submission)")
     # a ceiling well above the issues' budgets (60-90 s), so a noisy machine does not flake
     assert per_submission < 150, f"{graded['module']}: {per_submission:.0f} s per submission"
 

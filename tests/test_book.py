@@ -26,7 +26,7 @@ import pytest
 
 from . import _browser
 from ._nbexec import CACHE_DIR, RUN_ID, execute
-from .conftest import LECTURES, REPO, tool_env
+from .conftest import LECTURES, REPO, timing, tool_env
 
 pytestmark = [pytest.mark.notebook, pytest.mark.xdist_group("book")]
 
@@ -86,7 +86,8 @@ def _text(path: Path) -> str:
 # ------------------------------------------------------------------------------------------------
 # the site as files
 
-def test_every_notebook_of_the_course_is_a_page_in_order(book):
+def test_every_notebook_of_the_course_is_a_page_in_order(book, request):
+    timing(request, f"book: built in {book.seconds:.1f} s from this run's executions")
     pages = _repo_pages()
     assert pages, "no notebooks found"
     for rel in pages:
@@ -238,7 +239,7 @@ def test_modules_are_cross_referenced(book):
         assert "_downloads/" in page and ".ipynb" in page, f"{path.name}: no download link"
 
 
-def test_a_small_change_rebuilds_fast_without_executing(book):
+def test_a_small_change_rebuilds_fast_without_executing(book, request):
     from jupyter_cache import get_cache
 
     done = [p for p in LECTURES if p.relative_to(REPO).as_posix() not in book.failed_lectures]
@@ -254,7 +255,7 @@ def test_a_small_change_rebuilds_fast_without_executing(book):
     proc, seconds = _build(book.failed_lectures)
     log = proc.stdout + proc.stderr
     assert proc.returncode == 0, log[-4000:]
-    print(f"\n[book] rebuild after a small change: {seconds:.1f} s (first build {book.seconds:.1f} s)")
+    timing(request, f"book: rebuilt after a small change in {seconds:.1f} s (no execution)")
     assert rel in log and page.stat().st_mtime > before, f"the changed page was not rebuilt:\n{log[-2000:]}"
     record = get_cache(str(CACHE_DIR)).match_cache_notebook(nbformat.read(done[0], as_version=4))
     assert record.data.get("run") == RUN_ID, "the rebuild executed the lecture again"

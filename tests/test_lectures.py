@@ -10,16 +10,16 @@ import nbformat
 import pytest
 
 from ._nbexec import execute
-from .conftest import LECTURES, REPO
+from .conftest import LECTURES, REPO, timing
 
 pytestmark = pytest.mark.notebook
 
 
 @pytest.mark.parametrize("path", LECTURES, ids=lambda p: p.stem)
-def test_lecture_executes_within_budget(path):
+def test_lecture_executes_within_budget(path, request):
     budget = float(nbformat.read(path, as_version=4).metadata.get("course", {}).get("budget_seconds", 120))
     result = execute(path, timeout=int(budget * 2) + 60)
-    print(f"\n[lecture] {path.stem}: {result.seconds:.1f} s (budget {budget:.0f} s)")
+    timing(request, f"lecture {path.stem}: {result.seconds:.1f} s (budget {budget:.0f} s)")
     assert result.error is None, f"{path.relative_to(REPO)} failed:\n{result.error[-4000:]}"
     assert result.seconds <= budget, f"{path.stem} took {result.seconds:.0f} s, budget {budget:.0f} s"
     errors = [o for c in result.notebook.cells if c.cell_type == "code" for o in c.outputs

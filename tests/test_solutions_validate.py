@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from .conftest import MODULES, REPO
+from .conftest import MODULES, REPO, timing
 
 pytestmark = pytest.mark.notebook
 
@@ -15,11 +15,11 @@ SOLUTIONS = [p for m in MODULES for p in sorted((REPO / "solutions" / m).glob("*
 
 
 @pytest.mark.parametrize("path", SOLUTIONS, ids=lambda p: p.parent.name + "/" + p.name)
-def test_solution_passes_validator(path):
+def test_solution_passes_validator(path, request):
     from nbgrader.validator import Validator
     start = time.perf_counter()
     result = Validator().validate(str(path))
     seconds = time.perf_counter() - start
-    print(f"\n[validate] {path.parent.name}/{path.name}: {seconds:.1f} s")
+    timing(request, f"validate {path.parent.name}/{path.name}: {seconds:.1f} s")
     problems = {k: v for k, v in result.items() if v}
     assert not problems, f"the solution does not pass its own tests: {problems}"
