@@ -21,12 +21,13 @@ ALLOW_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root,)
 
 STAMP := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 
-.PHONY: setup data lab test test-fast release autograde feedback clean help book book-serve integrity sandbox
+.PHONY: setup data results lab test test-fast release autograde feedback clean help book book-serve integrity sandbox
 
 help:
 	@echo "make lab        open JupyterLab on the course (sets up .venv on first use)"
 	@echo "make test       run every test: library, data, notebooks, nbgrader pipeline"
 	@echo "make data       generate the simulator's named sequences into ODOLIB_DATA (make test does it first)"
+	@echo "make results    the full campus-drive loop by odolib's LiDAR odometry and KISS-ICP (cached; m03, book)"
 	@echo "make test-fast  the tests that execute no notebook (a quick check while editing)"
 	@echo "make book       build the self-study book into _build/html (reuses the lecture runs of make test)"
 	@echo "make book-serve serve the built book on http://127.0.0.1:8000 (BOOK_PORT=...)"
@@ -58,14 +59,20 @@ data: setup
 	      && echo "data: NAME ready ($$(( $$(date +%s) - start )) s)"'
 	@$(BIN)/python -m odolib.grading.warm
 
-test: setup data
+# The whole 536 m campus-drive loop through odolib's LiDAR odometry and through KISS-ICP, both at
+# once, cached in $(ODOLIB_DATA)/.results (a few minutes on first use, then instant): the m03
+# lecture and the book show it, and a test checks the drift goal of m03 on it.
+results: data
+	@printf '%s\n' odolib kiss-icp | xargs -P $(JOBS) -I METHOD "$(BIN)/odolib" lidar campus-drive --method METHOD
+
+test: setup data results
 	$(BIN)/python -m pytest -n $(JOBS) --dist loadgroup --durations=15 $(PYTEST_ARGS)
 
 test-fast: setup
 	$(BIN)/python -m pytest -n $(JOBS) -m "not notebook" $(PYTEST_ARGS)
 
 # The book: book/build.py stages the notebooks into _build/book_src and runs Sphinx (book/conf.py).
-book: setup
+book: setup results
 	$(BIN)/python book/build.py $(if $(BOOK_ARGS),-- $(BOOK_ARGS),)
 
 BOOK_PORT ?= 8000

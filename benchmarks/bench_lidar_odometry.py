@@ -23,18 +23,9 @@ from pathlib import Path
 import numpy as np
 
 
-def drift_lengths(gt: np.ndarray) -> tuple[float, ...]:
-    """KITTI's 100..800 m if the run is long enough, else eight shorter equal steps."""
-    path = float(np.sum(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1)))
-    if path > 850:
-        return (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
-    step = max(1.0, np.floor(path / 9.0))
-    return tuple(step * k for k in range(1, 9))
-
-
 def main(argv=None) -> int:
     from odolib.lidar_odometry import run_sequence
-    from odolib.metrics import kitti_drift
+    from odolib.metrics import kitti_drift, segment_lengths
     from odolib.sim.sequences import load_sequence
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -51,7 +42,7 @@ def main(argv=None) -> int:
     kiss, gt, t_kiss = run_sequence(args.sequence, args.first, last, method="kiss-icp", refresh=True)
     ours, _, t_ours = run_sequence(args.sequence, args.first, last, method="odolib", refresh=True)
     path = float(np.sum(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1)))
-    lengths = drift_lengths(gt)
+    lengths = segment_lengths(path)
     d_kiss = kitti_drift(gt, kiss, lengths=lengths)
     d_ours = kitti_drift(gt, ours, lengths=lengths)
     end_kiss = float(np.linalg.norm(kiss[-1, :3, 3] - gt[-1, :3, 3]))

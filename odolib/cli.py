@@ -1,5 +1,6 @@
 """The ``odolib`` command line: ``odolib eval ...`` (trajectory evaluation), ``odolib data ...``
-(the simulator's named sequences). Each subcommand lives next to the code it drives."""
+(the simulator's named sequences), ``odolib lidar ...`` (a cached LiDAR odometry run). Each
+subcommand lives next to the code it drives."""
 
 from __future__ import annotations
 
@@ -11,10 +12,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="odolib", description="Tools of the odometry course.")
     sub = parser.add_subparsers(dest="command", required=True)
     from .evaluation import add_eval_command
+    from .lidar_odometry import add_lidar_command
     from .sim.cli import add_data_command
 
     add_eval_command(sub)
     add_data_command(sub)
+    add_lidar_command(sub)
     return parser
 
 

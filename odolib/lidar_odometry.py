@@ -271,3 +271,41 @@ def run_sequence(name: str = "campus-drive", first: int = 0, end: int | None = N
         except OSError:
             pass
     return poses, gt, seconds
+
+
+def add_lidar_command(subparsers):
+    """Register ``odolib lidar`` on an argparse subparsers object: a (cached) run of a LiDAR
+    odometry on a named sequence, with its drift, end-point error and time per scan."""
+    p = subparsers.add_parser(
+        "lidar", help="run odolib's LiDAR odometry or KISS-ICP on a named sequence (cached)",
+        description="Run a LiDAR odometry on scans FIRST..END-1 of a named simulator sequence, or "
+                    "reuse the result cached in the data folder, and print its drift.")
+    p.add_argument("name", nargs="?", default="campus-drive", help="sequence (default: campus-drive)")
+    p.add_argument("--method", choices=("odolib", "kiss-icp"), default="odolib")
+    p.add_argument("--first", type=int, default=0, help="first scan (default: 0)")
+    p.add_argument("--end", type=int, default=None, help="one past the last scan (default: all)")
+    p.add_argument("--refresh", action="store_true", help="run even if a cached result exists")
+    p.add_argument("--out", default=None, metavar="POSES.txt",
+                   help="also write the estimated poses as a KITTI pose file")
+    p.set_defaults(func=_run_lidar)
+    return p
+
+
+def _run_lidar(args) -> int:
+    from .metrics import kitti_drift, segment_lengths
+    from .trajectory import write_kitti_poses
+
+    cached = not args.refresh and run_sequence(args.name, args.first, args.end, method=args.method,
+                                               compute=False) is not None
+    poses, gt, seconds = run_sequence(args.name, args.first, args.end, method=args.method,
+                                      refresh=args.refresh)
+    path = float(np.sum(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1)))
+    lengths = segment_lengths(path)
+    drift = kitti_drift(gt, poses, lengths=lengths)
+    end_error = float(np.linalg.norm(poses[-1, :3, 3] - gt[-1, :3, 3]))
+    print(f"{args.name} {args.method}: {len(poses)} scans, {path:.0f} m, drift {drift.trans_pct:.3f} % "
+          f"over {lengths[0]:g}..{lengths[-1]:g} m segments, end-point error {end_error:.2f} m, "
+          f"{1e3 * seconds:.0f} ms per scan ({'cached' if cached else 'this'} run)")
+    if args.out:
+        write_kitti_poses(args.out, poses)
+    return 0

@@ -26,7 +26,8 @@ from .validation import as_array, as_points, as_poses, same_length
 
 __all__ = [
     "relative_pose_error", "ate", "rpe", "kitti_drift",
-    "ATEResult", "RPEResult", "DriftResult", "ErrorStats", "ALIGNMENTS", "KITTI_LENGTHS",
+    "segment_lengths", "ATEResult", "RPEResult", "DriftResult", "ErrorStats", "ALIGNMENTS",
+    "KITTI_LENGTHS",
 ]
 
 
@@ -348,6 +349,19 @@ def rpe(gt, est, delta: float = 1, unit: str = "frames", all_pairs: bool = False
 # --------------------------------------------------------------------------------------------
 
 KITTI_LENGTHS = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
+
+
+def segment_lengths(path_length: float) -> tuple[float, ...]:
+    """Drift segment lengths [m] for a ground-truth path of ``path_length`` metres: KITTI's
+    100..800 m when the path is longer than 850 m, else eight equal steps of
+    ``floor(path_length / 9)`` m (at least 1 m), so that even the longest segment fits a few
+    times. Figures over shorter segments are not comparable with KITTI's: say so with them."""
+    if not np.isfinite(path_length) or path_length <= 0:
+        raise ValueError(f"path_length: expected a positive length [m], got {path_length!r}")
+    if path_length > 850.0:
+        return KITTI_LENGTHS
+    step = max(1.0, float(np.floor(path_length / 9.0)))
+    return tuple(step * k for k in range(1, 9))
 
 
 @dataclass(eq=False)

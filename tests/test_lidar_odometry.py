@@ -10,8 +10,10 @@ import pytest
 from odolib import geometry as g
 from odolib.adaptive_threshold import AdaptiveThreshold, model_deviation_bound
 from odolib.lidar_odometry import (LidarOdometry, LidarOdometryConfig, crop_range, kiss_icp_odometry,
-                                   lidar_odometry)
+                                   lidar_odometry, run_sequence)
 from odolib.shapes import random_pose, room_scene
+
+from .conftest import timing
 
 
 def test_adaptive_threshold_matches_kiss_icp():
@@ -122,3 +124,39 @@ def test_drift_next_to_kiss_icp_on_campus_drive():
     scans, gt = lidar_segment("basic")
     ours = lidar_odometry(scans)
     assert segment_drift(gt, ours) <= 1.5 * kiss_icp_drift("basic")
+
+
+def test_full_loop_next_to_kiss_icp(request):
+    """m03's goal on the whole 536 m campus-drive loop, from the runs `make results` caches (the
+    ones the lecture and the book show): drift <= 1.5x KISS-ICP's, and KISS-ICP itself within the
+    simulator's realism goal (<= 1 %). Prints both drifts and times per scan."""
+    from odolib.metrics import kitti_drift, segment_lengths
+    from odolib.trajectory import Trajectory
+
+    from ._sandbox import need
+    runs = {m: run_sequence("campus-drive", method=m, compute=False) for m in ("odolib", "kiss-icp")}
+    need(all(r is not None for r in runs.values()), "no cached full campus-drive runs", "make results")
+    gt = runs["odolib"][1]
+    lengths = segment_lengths(Trajectory(np.arange(len(gt), dtype=float), gt).path_length)
+    drift = {m: kitti_drift(gt, r[0], lengths=lengths).trans_pct for m, r in runs.items()}
+    timing(request, f"lidar odometry, full campus-drive loop: drift odolib {drift['odolib']:.3f} % vs "
+                    f"KISS-ICP {drift['kiss-icp']:.3f} %, {1e3 * runs['odolib'][2]:.0f} vs "
+                    f"{1e3 * runs['kiss-icp'][2]:.0f} ms per scan (as cached by the run that made them)")
+    assert drift["kiss-icp"] <= 1.0
+    assert drift["odolib"] <= 1.5 * drift["kiss-icp"]
+
+
+def test_lidar_command_runs_caches_and_writes_poses(tmp_path, capsys):
+    from odolib.cli import main
+    from odolib.trajectory import read_trajectory
+
+    out = tmp_path / "poses.txt"
+    assert main(["lidar", "campus-drive", "--first", "100", "--end", "112", "--refresh",
+                 "--out", str(out)]) == 0
+    first = capsys.readouterr().out
+    assert "campus-drive odolib: 12 scans" in first and "drift" in first and "(this run)" in first
+    assert read_trajectory(out, "kitti").poses.shape == (12, 4, 4)
+    assert main(["lidar", "campus-drive", "--first", "100", "--end", "112"]) == 0
+    assert "(cached run)" in capsys.readouterr().out
+    assert main(["lidar", "campus-drive", "--first", "5", "--end", "2"]) == 2
+    assert "first, end" in capsys.readouterr().err

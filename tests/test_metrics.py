@@ -294,3 +294,13 @@ def test_rpe_in_metres_with_stops_agrees_with_evo(delta, all_pairs):
                 delta_unit=evo_metrics.Unit.meters, all_pairs=all_pairs, pairs_from_reference=True)
     assert len(ours.trans_errors) == len(e.np_arrays["error_array"])
     close(ours.trans_errors, e.np_arrays["error_array"])
+
+
+def test_segment_lengths():
+    from odolib.metrics import KITTI_LENGTHS, segment_lengths
+    assert segment_lengths(900.0) == KITTI_LENGTHS
+    assert segment_lengths(536.0) == tuple(59.0 * k for k in range(1, 9))
+    assert segment_lengths(5.0) == tuple(float(k) for k in range(1, 9))
+    for bad in (0.0, -3.0, float("nan")):
+        with pytest.raises(ValueError, match="path_length"):
+            segment_lengths(bad)
