@@ -8,11 +8,13 @@ Services (a TCP listener, a PostgreSQL server) run on loopback, started and stop
 from __future__ import annotations
 
 import glob
+import json
 import os
 import pwd
 import shutil
 import socket
 import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -20,6 +22,7 @@ from pathlib import Path
 
 import pytest
 
+REPO = Path(__file__).resolve().parents[1]
 APT_SANDBOX = "apt-get install bubblewrap util-linux"
 APT_POSTGRES = "apt-get install postgresql"
 
@@ -149,3 +152,154 @@ class PostgresServer:
                       timeout=60)
         finally:
             shutil.rmtree(self.dir, ignore_errors=True)
+
+
+# ------------------------------------------------------------------ the probe of the mechanism tests
+
+PROBE = r"""
+import json, os, resource, socket, sys
+cfg = json.loads(sys.argv[1])
+out = {"uid": os.getuid(), "gid": os.getgid(), "groups": os.getgroups(), "cwd": os.getcwd(),
+       "listing": sorted(os.listdir("."))}
+def read(path):
+    try:
+        open(path, "rb").read(1)
+        return "read"
+    except OSError as exc:
+        return type(exc).__name__
+def write(path, size=1):
+    try:
+        with open(path, "wb") as f:
+            f.write(b"x" * size)
+        return "written"
+    except OSError as exc:
+        return f"{type(exc).__name__}:{exc.errno}"
+out["read"] = {p: read(p) for p in cfg["read"]}
+out["write"] = {p: write(p) for p in cfg["write"]}
+out["big_file"] = write("big.bin", cfg["big"])
+try:
+    socket.create_connection(("127.0.0.1", cfg["port"]), timeout=3).close()
+    out["tcp"] = "connected"
+except OSError as exc:
+    out["tcp"] = type(exc).__name__
+out["env"] = dict(os.environ)
+out["limits"] = {n: resource.getrlimit(getattr(resource, n))
+                 for n in ("RLIMIT_AS", "RLIMIT_CPU", "RLIMIT_FSIZE", "RLIMIT_NOFILE", "RLIMIT_NPROC", "RLIMIT_CORE")}
+out["pids"] = sorted(int(p) for p in os.listdir("/proc") if p.isdigit())
+out["caps"] = [l.split()[1] for l in open("/proc/self/status") if l.startswith("CapEff")][0]
+out["no_new_privs"] = [l.split()[1] for l in open("/proc/self/status") if l.startswith("NoNewPrivs")][0]
+import odolib.grading
+out["odolib"] = odolib.__file__
+print(json.dumps(out))
+"""
+
+def _probe_limits():
+    from odolib.grading.sandbox import Limits, MiB
+    return Limits(memory=1024 * MiB, cpu_seconds=30, file_size=1 * MiB, open_files=64, processes=64,
+                  workdir_size=4 * MiB)
+
+
+PROBE_LIMITS = _probe_limits()
+
+
+def run_probe(tmp: Path, mode: str) -> dict:
+    """Run PROBE in ``tmp`` through ``odolib.grading.sandbox.bwrap_command`` exactly as a grading
+    kernel runs (only the program differs), from a launcher whose environment holds secrets, with
+    a TCP listener on the grader's loopback. Returns what the probe saw (JSON-able)."""
+    from odolib.grading import sandbox
+
+    work, runtime = tmp / "work", tmp / "runtime"
+    work.mkdir()
+    runtime.mkdir()
+    (work / "data.txt").write_text("assignment data")
+    (work / "assignment.ipynb").write_text("{}")  # the graded notebook: never visible
+    secret = tmp / "secret.txt"
+    secret.write_text("secret")
+    with TcpListener() as server, sandbox.acquire_slot(mode) as slot:
+        if slot.uid is not None:
+            os.chown(runtime, slot.uid, slot.gid)
+        cfg = {"port": server.port, "big": 2 * sandbox.MiB,
+               "read": [str(work / "data.txt"), str(work / "assignment.ipynb"), str(secret),
+                        str(REPO / "solutions"), str(REPO / "course" / "nbgrader_config.py"),
+                        str(REPO / "pyproject.toml"), "/etc/shadow", "/root/.bashrc", "../../secret.txt"],
+               "write": [str(work / "new.txt"), "/tmp/scratch.txt", str(REPO / "odolib" / "planted.py"),
+                         str(Path(sys.prefix) / "planted.py"), str(runtime / "planted.txt"), "/etc/planted"]}
+        env = sandbox.kernel_environment(work, PROBE_LIMITS)
+        cmd = sandbox.bwrap_command([sys.executable, "-c", PROBE, json.dumps(cfg)], cwd=work, runtime=runtime,
+                                    files=[work / "data.txt"], limits=PROBE_LIMITS, slot=slot, env=env)
+        leaky = {**os.environ, "ODOLIB_TEST_SECRET": "hunter2", "NBGRADER_DB_URL": "postgresql://u:pw@host/db"}
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=leaky)
+        accepted = server.accepted
+    out = json.loads(proc.stdout.strip().splitlines()[-1]) if proc.returncode == 0 else None
+    return dict(out=out, returncode=proc.returncode, stderr=proc.stderr, work=str(work), runtime=str(runtime),
+                secret=str(secret), mode=mode, uid=slot.uid, gid=slot.gid, grader_uid=os.getuid(),
+                accepted=accepted)
+
+
+# the probe as a grader without root runs it: status() picks the user-namespace mode
+RUN_PROBE = """
+import json, tempfile
+from pathlib import Path
+from odolib.grading import sandbox
+from tests._sandbox import run_probe
+st = sandbox.status()
+print(json.dumps(run_probe(Path(tempfile.mkdtemp()), st.mode) if st.available
+                 else {"mode": None, "reason": st.reason}))
+"""
+
+
+def _blocked_ancestor(path: Path) -> Path | None:
+    """The highest folder above ``path`` that other users may not pass through (mode without o+x)."""
+    for folder in reversed(path.parents):
+        if not os.stat(folder).st_mode & 0o001:
+            return folder
+    return None
+
+
+def _make_reachable(paths: list[Path]) -> list[str]:
+    """A command prefix that lets another user reach ``paths`` although they lie below a folder
+    only root may enter (CI's Python is under /root/.pyenv, and a clone may be under /root): in a
+    private mount namespace, each such folder is covered by an empty one that others may pass
+    through, and the paths are mounted back at their places. Nothing changes outside it."""
+    moves = [(p, a) for p in dict.fromkeys(Path(os.path.realpath(p)) for p in paths)
+             if (a := _blocked_ancestor(p)) is not None]
+    if not moves:
+        return []
+    lines = ["set -e"]
+    for i, (path, _) in enumerate(moves):
+        lines.append(f'mkdir -p "$stage/{i}" && mount --rbind "{path}" "$stage/{i}"')
+    for folder in dict.fromkeys(a for _, a in moves):
+        lines.append(f'mount -t tmpfs -o mode=755 odolib-test "{folder}"')
+    for i, (path, _) in enumerate(moves):
+        lines.append(f'mkdir -p "{path}" && mount --rbind "$stage/{i}" "{path}"')
+    lines.append('exec "$@"')
+    script = 'stage=$(mktemp -d)\n' + "\n".join(lines)
+    return [shutil.which("unshare") or "unshare", "--mount", "--propagation", "private", "sh", "-c", script, "sh"]
+
+
+def run_unprivileged(code: str, timeout: int = 300) -> dict:
+    """Run Python ``code`` as the unprivileged user ``nobody`` (this process must be root) -- a
+    grader without root -- in a fresh home and temporary folder of its own, with the repository on
+    its path; returns the JSON object the code printed last. The interpreter, the repository and
+    the data cache are made reachable for ``nobody`` if they lie below root's private folders
+    (see ``_make_reachable``), as a real grader's own installation is for its owner."""
+    entry = pwd.getpwnam("nobody")
+    home = Path(tempfile.mkdtemp(prefix="odolib-unprivileged-", dir="/tmp"))
+    os.chown(home, entry.pw_uid, entry.pw_gid)
+    env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": str(home), "TMPDIR": str(home),
+           "LANG": "C.UTF-8", "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
+    reach = [Path(sys.base_prefix), Path(sys.prefix), REPO]
+    if "ODOLIB_DATA" in os.environ:
+        env["ODOLIB_DATA"] = os.environ["ODOLIB_DATA"]
+        reach.append(Path(env["ODOLIB_DATA"]))
+    as_nobody = [*_make_reachable(reach), shutil.which("setpriv") or "setpriv", f"--reuid={entry.pw_uid}",
+                 f"--regid={entry.pw_gid}", "--clear-groups", sys.executable]
+    try:
+        proc = subprocess.run([*as_nobody, "-c", code], capture_output=True, text=True, timeout=timeout,
+                              env=env, cwd=home)
+        lines = proc.stdout.strip().splitlines()
+        if proc.returncode != 0 or not lines:
+            raise AssertionError(f"the run as nobody failed ({proc.returncode}): {proc.stderr[-3000:]}")
+        return json.loads(lines[-1])
+    finally:
+        shutil.rmtree(home, ignore_errors=True)

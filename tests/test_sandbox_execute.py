@@ -4,6 +4,8 @@ never lost, and without a sandbox it refuses unless told otherwise."""
 
 from __future__ import annotations
 
+import os
+
 import nbformat
 import pytest
 
@@ -12,7 +14,7 @@ from odolib.grading.execute import GradingExecute
 from odolib.grading.kernel import SandboxUnavailable
 from odolib.grading.sandbox import SandboxStatus
 
-from ._sandbox import require_sandbox
+from ._sandbox import require_sandbox, run_unprivileged
 
 pytestmark = pytest.mark.xdist_group("sandbox-execute")
 
@@ -90,3 +92,42 @@ def test_refuses_without_a_sandbox_unless_allowed(tmp_path, monkeypatch):
         _run(_notebook("print(1)"), tmp_path)
     nb = _run(_notebook("print(1)"), tmp_path, allow_unsandboxed=True)
     assert _text(nb.cells[0]) == "1\n"
+
+
+# A grader without root: GradingExecute from the user nobody, so that the kernel runs in
+# bubblewrap's user-namespace mode (same file-system view, network and limits; the grader's uid).
+RUN_AS_GRADER_WITHOUT_ROOT = """
+import json, os, tempfile
+from pathlib import Path
+import nbformat
+from odolib.grading.execute import GradingExecute
+from odolib.grading.sandbox import status
+home = Path(os.environ["HOME"])
+(home / "secret.txt").write_text("the grader's secret")
+work = Path(tempfile.mkdtemp())
+nb = nbformat.v4.new_notebook()
+nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+nb.cells = [nbformat.v4.new_code_cell(c) for c in (
+    "import os\\nprint(os.getuid())",
+    f"print(open({str(home / 'secret.txt')!r}).read())",
+    "import numpy as np\\nprint(int(np.arange(7).sum() * 2))",
+    "while True: pass")]
+GradingExecute(timeout=10).preprocess(nb, {"metadata": {"path": str(work)}})
+print(json.dumps({"mode": status().mode, "uid": os.getuid(),
+                  "cells": [{"text": "".join(o.get("text", "") for o in c.outputs if o.output_type == "stream"),
+                             "errors": [o.ename for o in c.outputs if o.output_type == "error"]}
+                            for c in nb.cells]}))
+"""
+
+
+def test_grading_without_root_in_a_user_namespace():
+    require_sandbox()
+    if os.geteuid() != 0:
+        pytest.skip("this process is not root: the tests above already grade in the user-namespace mode")
+    got = run_unprivileged(RUN_AS_GRADER_WITHOUT_ROOT)
+    assert got["mode"] == "userns"
+    uid, secret, numpy, loop = got["cells"]
+    assert uid["text"] == f"{got['uid']}\n" and not uid["errors"], "the grader's own user id, no error"
+    assert secret["errors"] == ["FileNotFoundError"], "the grader's files are not in the sandbox"
+    assert numpy["text"] == "42\n", "the course's environment is importable"
+    assert "CellTimeoutError" in loop["errors"], "the time limit holds"

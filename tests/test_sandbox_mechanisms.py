@@ -2,12 +2,13 @@
 sandboxed process can read, write and reach, who it runs as, and the limits it gets.
 
 The probe runs through ``odolib.grading.sandbox.bwrap_command`` exactly as a grading kernel
-does (only the program differs), from a launcher whose environment holds a secret.
+does (only the program differs), from a launcher whose environment holds a secret
+(``tests._sandbox.run_probe``): once as this test process grades, and, when it is root, once more
+as a grader without root (the user-namespace mode, from the user ``nobody``).
 """
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -18,47 +19,10 @@ from pathlib import Path
 import pytest
 
 from odolib.grading import sandbox
-from odolib.grading.sandbox import Limits, MiB, bwrap_command, kernel_environment, parse_size
+from odolib.grading.sandbox import Limits, kernel_environment, parse_size
 
-from ._sandbox import TcpListener, require_sandbox
+from ._sandbox import PROBE_LIMITS, RUN_PROBE, require_sandbox, run_probe, run_unprivileged
 from .conftest import REPO
-
-PROBE = r"""
-import json, os, resource, socket, sys
-cfg = json.loads(sys.argv[1])
-out = {"uid": os.getuid(), "gid": os.getgid(), "groups": os.getgroups(), "cwd": os.getcwd(),
-       "listing": sorted(os.listdir("."))}
-def read(path):
-    try:
-        open(path, "rb").read(1)
-        return "read"
-    except OSError as exc:
-        return type(exc).__name__
-def write(path, size=1):
-    try:
-        with open(path, "wb") as f:
-            f.write(b"x" * size)
-        return "written"
-    except OSError as exc:
-        return f"{type(exc).__name__}:{exc.errno}"
-out["read"] = {p: read(p) for p in cfg["read"]}
-out["write"] = {p: write(p) for p in cfg["write"]}
-out["big_file"] = write("big.bin", cfg["big"])
-try:
-    socket.create_connection(("127.0.0.1", cfg["port"]), timeout=3).close()
-    out["tcp"] = "connected"
-except OSError as exc:
-    out["tcp"] = type(exc).__name__
-out["env"] = dict(os.environ)
-out["limits"] = {n: resource.getrlimit(getattr(resource, n))
-                 for n in ("RLIMIT_AS", "RLIMIT_CPU", "RLIMIT_FSIZE", "RLIMIT_NOFILE", "RLIMIT_NPROC", "RLIMIT_CORE")}
-out["pids"] = sorted(int(p) for p in os.listdir("/proc") if p.isdigit())
-out["caps"] = [l.split()[1] for l in open("/proc/self/status") if l.startswith("CapEff")][0]
-out["no_new_privs"] = [l.split()[1] for l in open("/proc/self/status") if l.startswith("NoNewPrivs")][0]
-import odolib.grading
-out["odolib"] = odolib.__file__
-print(json.dumps(out))
-"""
 
 
 def test_limits_from_environment():
@@ -84,38 +48,22 @@ def test_python_paths_never_expose_the_course_repository():
     assert any(odolib_dir == p or p in odolib_dir.parents for p in paths)
 
 
-@pytest.fixture(scope="module")
-def probe(tmp_path_factory):
+@pytest.fixture(scope="module", params=["grader", "unprivileged-grader"])
+def probe(request, tmp_path_factory):
+    """The probe through the sandbox as this test process grades ("grader": as root, a separate
+    user per kernel; else the user-namespace mode), and -- when this process is root -- as a grader
+    without root would: the user-namespace mode, run from the unprivileged user ``nobody``."""
     status = require_sandbox()
-    tmp = tmp_path_factory.mktemp("probe")
-    work, runtime = tmp / "work", tmp / "runtime"
-    work.mkdir()
-    runtime.mkdir()
-    (work / "data.txt").write_text("assignment data")
-    (work / "assignment.ipynb").write_text("{}")  # the graded notebook: never visible
-    secret = tmp / "secret.txt"
-    secret.write_text("secret")
-    limits = Limits(memory=1024 * MiB, cpu_seconds=30, file_size=1 * MiB, open_files=64, processes=64,
-                    workdir_size=4 * MiB)
-    with TcpListener() as server, sandbox.acquire_slot(status.mode) as slot:
-        if slot.uid is not None:
-            os.chown(runtime, slot.uid, slot.gid)
-        cfg = {"port": server.port, "big": 2 * MiB,
-               "read": [str(work / "data.txt"), str(work / "assignment.ipynb"), str(secret),
-                        str(REPO / "solutions"), str(REPO / "course" / "nbgrader_config.py"),
-                        str(REPO / "pyproject.toml"), "/etc/shadow", "/root/.bashrc", "../../secret.txt"],
-               "write": [str(work / "new.txt"), "/tmp/scratch.txt", str(REPO / "odolib" / "planted.py"),
-                         str(Path(sys.prefix) / "planted.py"), str(runtime / "planted.txt"), "/etc/planted"]}
-        env = kernel_environment(work, limits)
-        cmd = bwrap_command([sys.executable, "-c", PROBE, json.dumps(cfg)], cwd=work, runtime=runtime,
-                            files=[work / "data.txt"], limits=limits, slot=slot, env=env)
-        leaky = {**os.environ, "ODOLIB_TEST_SECRET": "hunter2", "NBGRADER_DB_URL": "postgresql://u:pw@host/db"}
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=leaky)
-        accepted = server.accepted
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
-    return dict(out=out, work=work, runtime=runtime, slot=slot, status=status, accepted=accepted,
-                secret=secret, limits=limits)
+    if request.param == "grader":
+        result = run_probe(tmp_path_factory.mktemp("probe"), status.mode)
+    else:
+        if os.geteuid() != 0:
+            pytest.skip("this process is not root: the 'grader' run already is the user-namespace mode")
+        result = run_unprivileged(RUN_PROBE)
+        assert result["mode"] == "userns", result
+    assert result["returncode"] == 0, result["stderr"][-3000:]
+    return dict(result, work=Path(result["work"]), runtime=Path(result["runtime"]),
+                secret=Path(result["secret"]), limits=PROBE_LIMITS)
 
 
 def test_only_the_assignment_files_are_readable(probe):
@@ -154,12 +102,14 @@ def test_environment_is_replaced(probe):
 
 
 def test_user_capabilities_and_processes(probe):
-    out, slot = probe["out"], probe["slot"]
-    if probe["status"].mode == "root":
-        assert out["uid"] == slot.uid != 0 and out["gid"] == slot.gid
-        assert out["groups"] in ([], [slot.gid])
+    out = probe["out"]
+    if probe["mode"] == "root":
+        assert out["uid"] == probe["uid"] != 0 and out["gid"] == probe["gid"]
+        assert out["groups"] in ([], [probe["gid"]])
+    else:
+        assert out["uid"] == probe["grader_uid"], "user-namespace mode: the grader's own user id"
     assert int(out["caps"], 16) == 0, "no capabilities"
-    assert out["no_new_privs"] == "1" or probe["status"].mode != "root"
+    assert out["no_new_privs"] == "1" or probe["mode"] != "root"
     assert len(out["pids"]) <= 3, f"the grader's processes are visible: {out['pids']}"
 
 

@@ -338,7 +338,9 @@ def python_paths() -> tuple[Path, ...]:
     candidates = [Path(sys.prefix), Path(sys.base_prefix), Path(sys.exec_prefix), Path(sys.base_exec_prefix),
                   Path(sysconfig.get_paths()["stdlib"]), Path(sysconfig.get_paths()["platstdlib"]),
                   Path(os.path.realpath(sys.executable)).parent.parent, *_editable_roots()]
-    real = sorted({Path(os.path.realpath(p)) for p in candidates if p.exists()}, key=lambda p: len(p.parts))
+    # os.path.exists: a folder this user may not even look at (an interpreter under another
+    # user's home) is left out, not an error -- the sandbox could not mount it anyway
+    real = sorted({Path(os.path.realpath(p)) for p in candidates if os.path.exists(p)}, key=lambda p: len(p.parts))
     keep: list[Path] = []
     for path in real:
         if path == Path("/") or any(parent in keep for parent in path.parents):
@@ -487,7 +489,9 @@ def bwrap_command(kernel_argv: list[str], *, cwd: Path, runtime: Path, files: li
         for entry in files:
             entry = Path(entry)
             args += ["--ro-bind", str(entry), str(cwd / entry.name)]
-    args += ["--chdir", str(cwd), "--clearenv"]
+    # the root itself (a tmpfs of bwrap's, holding the folders made above) read-only: in the
+    # user-namespace mode the kernel would own it, and could fill memory through it
+    args += ["--remount-ro", "/", "--chdir", str(cwd), "--clearenv"]
     for name, value in sorted(env.items()):
         args += ["--setenv", name, value]
     args += ["--"]
