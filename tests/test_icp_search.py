@@ -200,3 +200,11 @@ def test_voxel_map_searches_agree():
     ok = d1 < 1.0
     np.testing.assert_allclose(d2[ok], d1[ok])
     np.testing.assert_allclose(nb2[ok], nb1[ok])
+
+
+def test_sorted_membership_equals_numpy_isin():
+    from odolib.voxel_map import _isin
+    rng = np.random.default_rng(3)
+    for n, m in ((0, 5), (5, 0), (1000, 300), (300, 1000)):
+        values, members = rng.integers(-50, 50, n), rng.integers(-50, 50, m)
+        np.testing.assert_array_equal(_isin(values, members), np.isin(values, members))
