@@ -25,7 +25,7 @@ import numpy as np
 
 def main(argv=None) -> int:
     from odolib.lidar_odometry import run_sequence
-    from odolib.metrics import kitti_drift, segment_lengths
+    from odolib.metrics import kitti_drift, path_length, segment_lengths
     from odolib.sim.sequences import load_sequence
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     # refreshes the cached result that lectures/m03_icp.ipynb shows for the full loop
     kiss, gt, t_kiss = run_sequence(args.sequence, args.first, last, method="kiss-icp", refresh=True)
     ours, _, t_ours = run_sequence(args.sequence, args.first, last, method="odolib", refresh=True)
-    path = float(np.sum(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1)))
+    path = path_length(gt)
     lengths = segment_lengths(path)
     d_kiss = kitti_drift(gt, kiss, lengths=lengths)
     d_ours = kitti_drift(gt, ours, lengths=lengths)

@@ -292,14 +292,15 @@ def add_lidar_command(subparsers):
 
 
 def _run_lidar(args) -> int:
-    from .metrics import kitti_drift, segment_lengths
+    from .metrics import kitti_drift, path_length, segment_lengths
     from .trajectory import write_kitti_poses
 
-    cached = not args.refresh and run_sequence(args.name, args.first, args.end, method=args.method,
-                                               compute=False) is not None
-    poses, gt, seconds = run_sequence(args.name, args.first, args.end, method=args.method,
-                                      refresh=args.refresh)
-    path = float(np.sum(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1)))
+    result = None if args.refresh else run_sequence(args.name, args.first, args.end, method=args.method,
+                                                    compute=False)
+    cached = result is not None
+    poses, gt, seconds = result or run_sequence(args.name, args.first, args.end, method=args.method,
+                                                refresh=args.refresh)
+    path = path_length(gt)
     lengths = segment_lengths(path)
     drift = kitti_drift(gt, poses, lengths=lengths)
     end_error = float(np.linalg.norm(poses[-1, :3, 3] - gt[-1, :3, 3]))

@@ -26,7 +26,7 @@ from .validation import as_array, as_points, as_poses, same_length
 
 __all__ = [
     "relative_pose_error", "ate", "rpe", "kitti_drift",
-    "segment_lengths", "ATEResult", "RPEResult", "DriftResult", "ErrorStats", "ALIGNMENTS",
+    "path_length", "segment_lengths", "ATEResult", "RPEResult", "DriftResult", "ErrorStats", "ALIGNMENTS",
     "KITTI_LENGTHS",
 ]
 
@@ -330,9 +330,8 @@ def rpe(gt, est, delta: float = 1, unit: str = "frames", all_pairs: bool = False
         delta = float(delta)
         pairs = _pairs_by_path(G[:, :3, 3], delta, all_pairs, rel_delta_tol * delta)
         if len(pairs) == 0:
-            length = float(np.sum(np.linalg.norm(np.diff(G[:, :3, 3], axis=0), axis=1)))
             raise ValueError(f"delta: no pose pair {delta} m apart along the ground truth "
-                             f"(path length {length:.3f} m); use a smaller delta")
+                             f"(path length {path_length(G):.3f} m); use a smaller delta")
     A = _align(G, P, align)[0] if align != "none" else P
     i, j = pairs[:, 0], pairs[:, 1]
     rel_gt = invert_pose(G[i]) @ G[j]
@@ -349,6 +348,13 @@ def rpe(gt, est, delta: float = 1, unit: str = "frames", all_pairs: bool = False
 # --------------------------------------------------------------------------------------------
 
 KITTI_LENGTHS = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
+
+
+def path_length(poses) -> float:
+    """Length [m] of the path through the positions of a Trajectory, (N,4,4) poses or (N,3)
+    positions: the sum of the distances between consecutive positions."""
+    P = _as_pose_stack("poses", poses)
+    return float(np.sum(np.linalg.norm(np.diff(P[:, :3, 3], axis=0), axis=1)))
 
 
 def segment_lengths(path_length: float) -> tuple[float, ...]:

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import pytest
 
+from odolib.grading.sandbox import Limits, MiB
+
 REPO = Path(__file__).resolve().parents[1]
 APT_SANDBOX = "apt-get install bubblewrap util-linux"
 APT_POSTGRES = "apt-get install postgresql"
@@ -193,13 +195,8 @@ out["odolib"] = odolib.__file__
 print(json.dumps(out))
 """
 
-def _probe_limits():
-    from odolib.grading.sandbox import Limits, MiB
-    return Limits(memory=1024 * MiB, cpu_seconds=30, file_size=1 * MiB, open_files=64, processes=64,
-                  workdir_size=4 * MiB)
-
-
-PROBE_LIMITS = _probe_limits()
+PROBE_LIMITS = Limits(memory=1024 * MiB, cpu_seconds=30, file_size=1 * MiB, open_files=64, processes=64,
+                      workdir_size=4 * MiB)
 
 
 def run_probe(tmp: Path, mode: str) -> dict:
@@ -218,7 +215,7 @@ def run_probe(tmp: Path, mode: str) -> dict:
     with TcpListener() as server, sandbox.acquire_slot(mode) as slot:
         if slot.uid is not None:
             os.chown(runtime, slot.uid, slot.gid)
-        cfg = {"port": server.port, "big": 2 * sandbox.MiB,
+        cfg = {"port": server.port, "big": 2 * MiB,
                "read": [str(work / "data.txt"), str(work / "assignment.ipynb"), str(secret),
                         str(REPO / "solutions"), str(REPO / "course" / "nbgrader_config.py"),
                         str(REPO / "pyproject.toml"), "/etc/shadow", "/root/.bashrc", "../../secret.txt"],

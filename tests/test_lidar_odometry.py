@@ -130,14 +130,13 @@ def test_full_loop_next_to_kiss_icp(request):
     """m03's goal on the whole 536 m campus-drive loop, from the runs `make results` caches (the
     ones the lecture and the book show): drift <= 1.5x KISS-ICP's, and KISS-ICP itself within the
     simulator's realism goal (<= 1 %). Prints both drifts and times per scan."""
-    from odolib.metrics import kitti_drift, segment_lengths
-    from odolib.trajectory import Trajectory
+    from odolib.metrics import kitti_drift, path_length, segment_lengths
 
     from ._sandbox import need
     runs = {m: run_sequence("campus-drive", method=m, compute=False) for m in ("odolib", "kiss-icp")}
     need(all(r is not None for r in runs.values()), "no cached full campus-drive runs", "make results")
     gt = runs["odolib"][1]
-    lengths = segment_lengths(Trajectory(np.arange(len(gt), dtype=float), gt).path_length)
+    lengths = segment_lengths(path_length(gt))
     drift = {m: kitti_drift(gt, r[0], lengths=lengths).trans_pct for m, r in runs.items()}
     timing(request, f"lidar odometry, full campus-drive loop: drift odolib {drift['odolib']:.3f} % vs "
                     f"KISS-ICP {drift['kiss-icp']:.3f} %, {1e3 * runs['odolib'][2]:.0f} vs "

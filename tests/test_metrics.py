@@ -297,7 +297,12 @@ def test_rpe_in_metres_with_stops_agrees_with_evo(delta, all_pairs):
 
 
 def test_segment_lengths():
-    from odolib.metrics import KITTI_LENGTHS, segment_lengths
+    from odolib.metrics import KITTI_LENGTHS, path_length, segment_lengths
+    square = np.array([[0, 0, 0], [3, 0, 0], [3, 4, 0], [0, 4, 0]], dtype=float)
+    assert path_length(square) == pytest.approx(10.0)
+    poses = np.tile(np.eye(4), (4, 1, 1))
+    poses[:, :3, 3] = square
+    assert path_length(poses) == path_length(Trajectory(np.arange(4.0), poses)) == pytest.approx(10.0)
     assert segment_lengths(900.0) == KITTI_LENGTHS
     assert segment_lengths(536.0) == tuple(59.0 * k for k in range(1, 9))
     assert segment_lengths(5.0) == tuple(float(k) for k in range(1, 9))

@@ -43,9 +43,11 @@ def _compact(value, max_chars: int) -> str:
 
 def result_array(got, what: str = "your result") -> tuple[np.ndarray | None, str | None]:
     """The student's result as a float array, or ``(None, problem)``: a missing ``return``
-    (None) or something that is not numbers. The first step of every comparer."""
+    (None) or something that is not numbers. The first step of every comparer; ``what`` names a
+    part of a tuple result ("distances", "T") in the message."""
     if got is None:
-        return None, "your function returned None (a missing `return`?)"
+        return None, ("your function returned None (a missing `return`?)" if what == "your result"
+                      else f"{what} is None")
     try:
         return np.asarray(got, dtype=float), None
     except (TypeError, ValueError):

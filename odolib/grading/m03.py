@@ -35,7 +35,7 @@ from ..kernels import KERNELS, kernel_loss, kernel_weight
 from ..normals import estimate_normals
 from ..sampling import voxel_downsample
 from ..shapes import box_surface, outline_2d, random_pose, room_scene
-from .compare import compare_arrays, describe
+from .compare import compare_arrays, describe, result_array
 from .core import Case, Exercise, Mistake, register
 
 KISS_SHORTCUTS = [
@@ -75,13 +75,6 @@ SEARCH_SHORTCUTS = [
 ]
 
 
-def _float_array(value, what: str = "your result"):
-    try:
-        return np.asarray(value, dtype=float), None
-    except (TypeError, ValueError):
-        return None, f"{what} is {type(value).__name__}, not an array of numbers"
-
-
 # ============================================================================================
 # nearest_neighbors
 # ============================================================================================
@@ -100,7 +93,7 @@ def _nn_compare(src, dst):
                     + (f" of length {len(got)}" if isinstance(got, (tuple, list)) else ""))
         idx, dist = got
         exp_idx, exp_dist = expected
-        d, problem = _float_array(dist, "distances")
+        d, problem = result_array(dist, "distances")
         if problem:
             return problem
         if d.shape != np.shape(exp_dist):
@@ -240,9 +233,7 @@ register(Exercise(
 def _rows_as_set_compare(atol: float = 1e-9):
     """(M,3) rows in any order: every expected row matched by exactly one row of the result."""
     def compare(got, expected):
-        if got is None:
-            return "your function returned None (a missing `return`?)"
-        arr, problem = _float_array(got)
+        arr, problem = result_array(got)
         if problem:
             return problem
         exp = np.asarray(expected, dtype=float)
@@ -354,7 +345,7 @@ register(Exercise(
 # ============================================================================================
 
 def _pose_problem(T) -> tuple[np.ndarray | None, str | None]:
-    arr, problem = _float_array(T, "T")
+    arr, problem = result_array(T, "T")
     if problem:
         return None, problem
     if arr.shape != (4, 4):
@@ -619,9 +610,7 @@ register(Exercise(
 # ============================================================================================
 
 def _normals_compare(got, expected):
-    if got is None:
-        return "your function returned None (a missing `return`?)"
-    arr, problem = _float_array(got)
+    arr, problem = result_array(got)
     if problem:
         return problem
     exp = np.asarray(expected, dtype=float)
@@ -1017,9 +1006,7 @@ def _lo_verify(group: str):
     def verify(got):
         scans, gt = _segment(group)
         n = len(gt)
-        if got is None:
-            return "your function returned None (a missing `return`?)"
-        arr, problem = _float_array(got)
+        arr, problem = result_array(got)
         if problem:
             return problem
         if arr.shape != (n, 4, 4):
