@@ -57,7 +57,7 @@ data: setup
 	@$(BIN)/python -c "from odolib.sim.sequences import list_sequences; print(*list_sequences(), sep='\n')" \
 	  | xargs -P $(JOBS) -I NAME sh -c 'start=$$(date +%s); "$(BIN)/odolib" data path NAME >/dev/null \
 	      && echo "data: NAME ready ($$(( $$(date +%s) - start )) s)"'
-	@$(BIN)/python -m odolib.grading.warm
+	@$(BIN)/python -m odolib.autograde.warm
 
 # The whole 536 m campus-drive loop through odolib's LiDAR odometry and through KISS-ICP, both at
 # once, cached in $(ODOLIB_DATA)/.results (a few minutes on first use, then instant): the m03
@@ -86,15 +86,15 @@ release: setup
 
 autograde: setup
 	@test -n "$(ASSIGNMENT)" || { echo "usage: make autograde ASSIGNMENT=m00_foundations"; exit 2; }
-	cd course && $(BIN)/python -m odolib.grading.shard $(ASSIGNMENT) --jobs $(JOBS) \
+	cd course && $(BIN)/python -m odolib.autograde.shard $(ASSIGNMENT) --jobs $(JOBS) \
 	  $(if $(SHARD),--shard $(SHARD)) $(if $(FORCE),--force) $(if $(UNSANDBOXED),--unsandboxed)
 
 integrity: setup
 	@test -n "$(ASSIGNMENT)" || { echo "usage: make integrity ASSIGNMENT=m00_foundations"; exit 2; }
-	cd course && $(BIN)/python -m odolib.grading.integrity $(ASSIGNMENT)
+	cd course && $(BIN)/python -m odolib.autograde.integrity $(ASSIGNMENT)
 
 sandbox: setup
-	$(BIN)/python -m odolib.grading.sandbox
+	$(BIN)/python -m odolib.autograde.sandbox
 
 feedback: setup
 	@test -n "$(ASSIGNMENT)" || { echo "usage: make feedback ASSIGNMENT=m00_foundations"; exit 2; }

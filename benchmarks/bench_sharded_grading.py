@@ -1,4 +1,4 @@
-"""Wall time of sandboxed autograding with 1, 2, ... parallel workers (odolib.grading.shard).
+"""Wall time of sandboxed autograding with 1, 2, ... parallel workers (odolib.autograde.shard).
 
     python benchmarks/bench_sharded_grading.py                    # 20 submissions of m00, 1 and 2 workers
     python benchmarks/bench_sharded_grading.py -n 40 --jobs 1 2 4 --module m02_alignment
@@ -25,8 +25,8 @@ from pathlib import Path
 
 import nbformat
 
-from odolib.grading import shard
-from odolib.grading.sandbox import describe_status
+from odolib.autograde import shard
+from odolib.autograde.sandbox import describe_status
 
 REPO = Path(__file__).resolve().parents[1]
 

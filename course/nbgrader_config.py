@@ -41,37 +41,37 @@ c.ExecutePreprocessor.timeout = int(os.environ.get("ODOLIB_CELL_TIMEOUT", "180")
 c.Execute.timeout = int(os.environ.get("ODOLIB_CELL_TIMEOUT", "180"))
 c.Execute.interrupt_on_timeout = True
 
-# Feedback never shows hidden test source or tracebacks (see odolib/grading/feedback.py).
+# Feedback never shows hidden test source or tracebacks (see odolib/autograde/feedback.py).
 c.GenerateFeedback.preprocessors = [
     "nbgrader.preprocessors.GetGrades",
-    "odolib.grading.redact.RedactHiddenTests",  # hidden tests a submission printed while graded
+    "odolib.autograde.redact.RedactHiddenTests",  # hidden tests a submission printed while graded
     "nbgrader.preprocessors.ClearHiddenTests",
-    "odolib.grading.feedback.StripTracebacks",
+    "odolib.autograde.feedback.StripTracebacks",
     "nbconvert.preprocessors.CSSHTMLHeaderPreprocessor",
 ]
 
-# ---- Safe grading (odolib/grading; see "Safe and parallel grading" in course/README.md) ----
+# ---- Safe grading (odolib/autograde; see "Safe and parallel grading" in course/README.md) ----
 # Every submission's kernel runs in the grading sandbox (bubblewrap namespaces, a separate
-# unprivileged user, resource limits, no network): odolib.grading.execute.GradingExecute replaces
+# unprivileged user, resource limits, no network): odolib.autograde.execute.GradingExecute replaces
 # nbgrader's Execute. Without a usable sandbox, grading stops with the reason, unless
 # ODOLIB_UNSANDBOXED=1 allows grading without it. A dead or hung kernel costs one cell, not the
 # notebook; output is capped per cell. Limits: ODOLIB_GRADING_MEMORY (default 4G),
-# ODOLIB_GRADING_CPU (1200 s), ... (odolib/grading/sandbox.py, class Limits).
+# ODOLIB_GRADING_CPU (1200 s), ... (odolib/autograde/sandbox.py, class Limits).
 c.Autograde.sanitize_preprocessors = [
     "nbgrader.preprocessors.ClearOutput",
     "nbgrader.preprocessors.DeduplicateIds",
     "nbgrader.preprocessors.OverwriteKernelspec",
-    "odolib.grading.testcells.RepairMetadata",      # invented/renamed grade_ids no longer break grading
+    "odolib.autograde.testcells.RepairMetadata",      # invented/renamed grade_ids no longer break grading
     "nbgrader.preprocessors.OverwriteCells",
     "nbgrader.preprocessors.CheckCellMetadata",
 ]
 c.Autograde.autograde_preprocessors = [
-    "odolib.grading.execute.GradingExecute",        # sandboxed kernel, restarts, output cap
+    "odolib.autograde.execute.GradingExecute",        # sandboxed kernel, restarts, output cap
     "nbgrader.preprocessors.IgnorePattern",
     "nbconvert.preprocessors.ClearMetadataPreprocessor",
     "nbgrader.preprocessors.LimitOutput",
     "nbgrader.preprocessors.SaveAutoGrades",
-    "odolib.grading.testcells.ScoreMissingTests",   # deleted/stripped test cells: 0 points and a note
+    "odolib.autograde.testcells.ScoreMissingTests",   # deleted/stripped test cells: 0 points and a note
     "nbgrader.preprocessors.AssignLatePenalties",
     "nbgrader.preprocessors.CheckCellMetadata",
 ]

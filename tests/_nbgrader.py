@@ -64,7 +64,7 @@ def sandbox_config() -> str:
     """Config lines for a temporary course: grading runs in the sandbox (as the course config
     says) where it is available; where it is not (no bubblewrap, no root or user namespaces),
     the pipeline tests grade without it and warn -- except in CI, which must have it."""
-    from odolib.grading.sandbox import status
+    from odolib.autograde.sandbox import status
 
     st = status()
     if st.available or os.environ.get("CI", "").lower() == "true":

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from odolib.grading.sandbox import Limits, MiB
+from odolib.autograde.sandbox import Limits, MiB
 
 REPO = Path(__file__).resolve().parents[1]
 APT_SANDBOX = "apt-get install bubblewrap util-linux"
@@ -44,7 +44,7 @@ def need(ok: bool, what: str, how: str) -> None:
 
 
 def require_sandbox():
-    from odolib.grading.sandbox import status
+    from odolib.autograde.sandbox import status
 
     st = status()
     need(st.available, f"the grading sandbox is unavailable ({st.reason})",
@@ -200,10 +200,10 @@ PROBE_LIMITS = Limits(memory=1024 * MiB, cpu_seconds=30, file_size=1 * MiB, open
 
 
 def run_probe(tmp: Path, mode: str) -> dict:
-    """Run PROBE in ``tmp`` through ``odolib.grading.sandbox.bwrap_command`` exactly as a grading
+    """Run PROBE in ``tmp`` through ``odolib.autograde.sandbox.bwrap_command`` exactly as a grading
     kernel runs (only the program differs), from a launcher whose environment holds secrets, with
     a TCP listener on the grader's loopback. Returns what the probe saw (JSON-able)."""
-    from odolib.grading import sandbox
+    from odolib.autograde import sandbox
 
     work, runtime = tmp / "work", tmp / "runtime"
     work.mkdir()
@@ -237,7 +237,7 @@ def run_probe(tmp: Path, mode: str) -> dict:
 RUN_PROBE = """
 import json, tempfile
 from pathlib import Path
-from odolib.grading import sandbox
+from odolib.autograde import sandbox
 from tests._sandbox import run_probe
 st = sandbox.status()
 print(json.dumps(run_probe(Path(tempfile.mkdtemp()), st.mode) if st.available

@@ -7,7 +7,7 @@ import nbformat
 from nbconvert import HTMLExporter
 from traitlets.config import Config
 
-from odolib.grading.feedback import StripTracebacks
+from odolib.autograde.feedback import StripTracebacks
 
 
 def _notebook():
@@ -32,7 +32,7 @@ def test_strip_tracebacks_is_enabled_by_default():
 def test_configured_preprocessors_strip_tracebacks_and_hidden_tests():
     c = Config()
     exporter = HTMLExporter(config=c)
-    for name in ("nbgrader.preprocessors.ClearHiddenTests", "odolib.grading.feedback.StripTracebacks"):
+    for name in ("nbgrader.preprocessors.ClearHiddenTests", "odolib.autograde.feedback.StripTracebacks"):
         exporter.register_preprocessor(name)   # registered by name, not enabled: as nbgrader does
     body, _ = exporter.from_notebook_node(_notebook())
     assert "division by zero" in body

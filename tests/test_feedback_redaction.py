@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import nbformat
 
-from odolib.grading.redact import RedactHiddenTests, hidden_lines
+from odolib.autograde.redact import RedactHiddenTests, hidden_lines
 
 HIDDEN = 'check("m00.se2", se2, cases="hidden", seed=7)'
 

@@ -260,7 +260,7 @@ def _independent_ekf(seq, pose0, sigma_v=0.2, sigma_omega=0.01, gate_probability
 
 
 def test_the_graded_reference_equals_an_independent_implementation():
-    from odolib.grading.m05 import _reference_fusion
+    from odolib.grading.exercises.m05 import _reference_fusion
 
     run = simulate_drive(21, gnss_offset=0.009)
     t, X, P = _reference_fusion(run.without_ground_truth(), run.pose0())

@@ -179,7 +179,7 @@ def test_a_point_to_point_step_posing_as_point_to_plane_is_diagnosed():
 @pytest.mark.slow
 def test_lidar_odometry_grading_rejects_bad_trajectories():
     """Zero motion and inverted poses fail with their hints; the reference passes (drift)."""
-    from odolib.grading.m03 import kiss_icp_drift, lidar_segment, segment_drift
+    from odolib.grading.exercises.m03 import kiss_icp_drift, lidar_segment, segment_drift
     from odolib.lidar_odometry import lidar_odometry
     scans, gt = lidar_segment("basic")
     kiss = kiss_icp_drift("basic")

@@ -10,7 +10,7 @@ import json
 import nbformat
 import pytest
 
-from odolib.grading.integrity import build_report, render_markdown, scan_cells, scan_code, scan_patterns, \
+from odolib.autograde.integrity import build_report, render_markdown, scan_cells, scan_code, scan_patterns, \
     write_report
 
 from ._nbgrader import grade_id, nbg, notebooks, replace_function, solved_from_release

@@ -120,7 +120,7 @@ def test_input_errors():
 @pytest.mark.slow
 def test_drift_next_to_kiss_icp_on_campus_drive():
     """The issue's accuracy goal on a simulator sub-sequence: drift <= 1.5x KISS-ICP's."""
-    from odolib.grading.m03 import kiss_icp_drift, lidar_segment, segment_drift
+    from odolib.grading.exercises.m03 import kiss_icp_drift, lidar_segment, segment_drift
     scans, gt = lidar_segment("basic")
     ours = lidar_odometry(scans)
     assert segment_drift(gt, ours) <= 1.5 * kiss_icp_drift("basic")

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from odolib.grading import CheckFailed, check
-from odolib.grading import m02
+from odolib.grading.exercises import m02
 
 SEEDS = (0, 7, 2024)
 

@@ -32,9 +32,9 @@ import time
 import nbformat
 import pytest
 
-from odolib.grading import shard
-from odolib.grading.integrity import build_report
-from odolib.grading.testcells import NOTE_MARK
+from odolib.autograde import shard
+from odolib.autograde.integrity import build_report
+from odolib.autograde.testcells import NOTE_MARK
 
 from ._nbgrader import grade_id, make_course, nbg, replace_function, solved_from_release
 from ._sandbox import TcpListener, require_sandbox

@@ -9,10 +9,10 @@ import os
 import nbformat
 import pytest
 
-from odolib.grading import execute as grading_execute
-from odolib.grading.execute import GradingExecute
-from odolib.grading.kernel import SandboxUnavailable
-from odolib.grading.sandbox import SandboxStatus
+from odolib.autograde import execute as grading_execute
+from odolib.autograde.execute import GradingExecute
+from odolib.autograde.kernel import SandboxUnavailable
+from odolib.autograde.sandbox import SandboxStatus
 
 from ._sandbox import require_sandbox, run_unprivileged
 
@@ -100,8 +100,8 @@ RUN_AS_GRADER_WITHOUT_ROOT = """
 import json, os, tempfile
 from pathlib import Path
 import nbformat
-from odolib.grading.execute import GradingExecute
-from odolib.grading.sandbox import status
+from odolib.autograde.execute import GradingExecute
+from odolib.autograde.sandbox import status
 home = Path(os.environ["HOME"])
 (home / "secret.txt").write_text("the grader's secret")
 work = Path(tempfile.mkdtemp())

@@ -1,7 +1,7 @@
 """The grading sandbox's mechanisms, one by one, on a small probe program (no Jupyter): what a
 sandboxed process can read, write and reach, who it runs as, and the limits it gets.
 
-The probe runs through ``odolib.grading.sandbox.bwrap_command`` exactly as a grading kernel
+The probe runs through ``odolib.autograde.sandbox.bwrap_command`` exactly as a grading kernel
 does (only the program differs), from a launcher whose environment holds a secret
 (``tests._sandbox.run_probe``): once as this test process grades, and, when it is root, once more
 as a grader without root (the user-namespace mode, from the user ``nobody``).
@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from odolib.grading import sandbox
-from odolib.grading.sandbox import Limits, kernel_environment, parse_size
+from odolib.autograde import sandbox
+from odolib.autograde.sandbox import Limits, kernel_environment, parse_size
 
 from ._sandbox import PROBE_LIMITS, RUN_PROBE, require_sandbox, run_probe, run_unprivileged
 from .conftest import REPO

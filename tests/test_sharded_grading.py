@@ -17,7 +17,7 @@ import threading
 import nbformat
 import pytest
 
-from odolib.grading import shard
+from odolib.autograde import shard
 
 from ._nbgrader import make_course, nbg, replace_function, solved_from_release
 from ._sandbox import PostgresServer, require_sandbox

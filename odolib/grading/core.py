@@ -108,7 +108,7 @@ def get_exercise(exercise_id: str) -> Exercise:
     if exercise_id not in _REGISTRY:
         module = exercise_id.split(".", 1)[0]
         try:
-            importlib.import_module(f"odolib.grading.{module}")
+            importlib.import_module(f"odolib.grading.exercises.{module}")
         except ModuleNotFoundError:
             pass
     try:
@@ -121,7 +121,7 @@ def get_exercise(exercise_id: str) -> Exercise:
 def exercise_ids(module: str | None = None) -> list[str]:
     """Ids of the registered exercises (of one module, e.g. ``"m00"``, imported on demand)."""
     if module is not None:
-        importlib.import_module(f"odolib.grading.{module}")
+        importlib.import_module(f"odolib.grading.exercises.{module}")
     return sorted(k for k in _REGISTRY if module is None or k.startswith(module + "."))
 
 

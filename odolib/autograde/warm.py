@@ -1,4 +1,4 @@
-"""Fill the grading caches before grading: ``python -m odolib.grading.warm``.
+"""Fill the grading caches before grading: ``python -m odolib.autograde.warm``.
 
 Some checks compare the student's result with a costly peer run (m03 grades ``lidar_odometry``
 against KISS-ICP's drift on the same scans). Those results are cached next to the data; the
@@ -13,16 +13,16 @@ import importlib
 import pkgutil
 import time
 
-import odolib.grading as grading
+import odolib.grading.exercises as exercises
 
 
 def warm(modules: list[str] | None = None) -> dict[str, float]:
     """Call ``warm_cache()`` of every grading module ``mNN`` that has one; return seconds each."""
-    names = modules or sorted(m.name for m in pkgutil.iter_modules(grading.__path__)
+    names = modules or sorted(m.name for m in pkgutil.iter_modules(exercises.__path__)
                               if m.name[:1] == "m" and m.name[1:3].isdigit())
     seconds = {}
     for name in names:
-        module = importlib.import_module(f"odolib.grading.{name}")
+        module = importlib.import_module(f"odolib.grading.exercises.{name}")
         fill = getattr(module, "warm_cache", None)
         if fill is None:
             continue

@@ -28,15 +28,15 @@ import functools
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .. import geometry as g
-from ..correspondences import nearest_neighbors
-from ..icp import icp_point_to_plane, icp_point_to_point
-from ..kernels import KERNELS, kernel_loss, kernel_weight
-from ..normals import estimate_normals
-from ..sampling import voxel_downsample
-from ..shapes import box_surface, outline_2d, random_pose, room_scene
-from .compare import compare_arrays, describe, result_array
-from .core import Case, Exercise, Mistake, register
+from ... import geometry as g
+from ...correspondences import nearest_neighbors
+from ...icp import icp_point_to_plane, icp_point_to_point
+from ...kernels import KERNELS, kernel_loss, kernel_weight
+from ...normals import estimate_normals
+from ...sampling import voxel_downsample
+from ...shapes import box_surface, outline_2d, random_pose, room_scene
+from ..compare import compare_arrays, describe, result_array
+from ..core import Case, Exercise, Mistake, register
 
 KISS_SHORTCUTS = [
     "kiss_icp.kiss_icp.KissICP",
@@ -924,13 +924,13 @@ class Scans(list):
 def segment_drift(gt, est) -> float:
     """KITTI-style relative translation error [%] over DRIFT_LENGTHS (first frames every
     DRIFT_STEP) of (N,4,4) poses, both in the first scan's frame."""
-    from ..metrics import kitti_drift
+    from ...metrics import kitti_drift
     return kitti_drift(gt, est, lengths=DRIFT_LENGTHS, step=DRIFT_STEP).trans_pct
 
 
 @functools.lru_cache(maxsize=2)
 def _segment(group: str):
-    from ..sim.sequences import load_sequence
+    from ...sim.sequences import load_sequence
     name, first, end = LIDAR_SEGMENTS[group]
     lidar = load_sequence(name).lidar
     scans = tuple(lidar.points(i) for i in range(first, end))
@@ -953,7 +953,7 @@ def lidar_segment(group: str = "basic") -> tuple[list, np.ndarray]:
 
 def kiss_icp_poses(scans) -> np.ndarray:
     """KISS-ICP's poses on a list of scans (``odolib.lidar_odometry.kiss_icp_odometry``)."""
-    from ..lidar_odometry import kiss_icp_odometry
+    from ...lidar_odometry import kiss_icp_odometry
     return kiss_icp_odometry(scans)
 
 
@@ -962,7 +962,7 @@ def _kiss_cache_file(group: str):
     import json
     try:
         import kiss_icp
-        from ..sim.sequences import sequence_path
+        from ...sim.sequences import sequence_path
         name, first, end = LIDAR_SEGMENTS[group]
         stamp = (sequence_path(name) / ".odolib-sequence.json").read_text()
         key = json.dumps([stamp, first, end, getattr(kiss_icp, "__version__", "?"), DRIFT_LENGTHS, DRIFT_STEP])
@@ -997,7 +997,7 @@ def kiss_icp_drift(group: str) -> float:
 
 
 def warm_cache() -> None:
-    """Compute and store KISS-ICP's drift on both graded segments (``odolib.grading.warm``)."""
+    """Compute and store KISS-ICP's drift on both graded segments (``odolib.autograde.warm``)."""
     for group in LIDAR_SEGMENTS:
         kiss_icp_drift(group)
 
@@ -1064,7 +1064,7 @@ def _lo_hidden(rng):
 
 
 def _lo_reference(scans):
-    from ..lidar_odometry import lidar_odometry
+    from ...lidar_odometry import lidar_odometry
     return lidar_odometry(scans)
 
 

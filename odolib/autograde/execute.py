@@ -4,7 +4,7 @@
 pipeline (``course/nbgrader_config.py``). It runs the notebook exactly as nbgrader does (same
 kernel, cell by cell, errors allowed, per-cell timeout), with four additions:
 
-1. **The sandbox.** Kernels start through :class:`odolib.grading.kernel.SandboxKernelManager`.
+1. **The sandbox.** Kernels start through :class:`odolib.autograde.kernel.SandboxKernelManager`.
    Where the sandbox is unavailable, grading stops with the reason, unless the instructor
    allowed unsandboxed grading explicitly (``ODOLIB_UNSANDBOXED=1`` or
    ``c.GradingExecute.allow_unsandboxed = True``), which is logged as a warning.
@@ -82,7 +82,7 @@ def _describe_exit(code: int | None) -> str:
 class GradingExecute(Execute):
     """Execute for grading untrusted notebooks (see the module docstring)."""
 
-    sandbox = Bool(True, help="Run each kernel in the grading sandbox (odolib.grading.sandbox)").tag(config=True)
+    sandbox = Bool(True, help="Run each kernel in the grading sandbox (odolib.autograde.sandbox)").tag(config=True)
     allow_unsandboxed = Bool(False, help="Grade without the sandbox where it is unavailable (also: "
                                          "ODOLIB_UNSANDBOXED=1)").tag(config=True)
     max_restarts = Integer(3, help="Kernel restarts per notebook after a dead or hung kernel").tag(config=True)

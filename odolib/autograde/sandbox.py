@@ -1,7 +1,7 @@
 """The grading sandbox: what a student's kernel may see and use while nbgrader grades it.
 
 Every submission's kernel is started through a command built here (see
-:mod:`odolib.grading.kernel` for the Jupyter side). The command stacks three maintained,
+:mod:`odolib.autograde.kernel` for the Jupyter side). The command stacks three maintained,
 single-purpose tools of Debian (util-linux and bubblewrap), each doing one job:
 
 ``bwrap`` (bubblewrap, the sandbox of Flatpak)
@@ -513,10 +513,10 @@ def unsandboxed_allowed() -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m odolib.grading.sandbox [--check | --setup N]``."""
+    """``python -m odolib.autograde.sandbox [--check | --setup N]``."""
     import argparse
 
-    parser = argparse.ArgumentParser(prog="python -m odolib.grading.sandbox",
+    parser = argparse.ArgumentParser(prog="python -m odolib.autograde.sandbox",
                                      description="Check (or prepare) the sandbox of grading kernels.")
     parser.add_argument("--setup", type=int, metavar="N", default=0,
                         help="create the unprivileged users of N concurrent kernels (needs root)")

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import geometry as g
-from ..metrics import relative_pose_error
-from .compare import compare_angles, compare_arrays, compare_rotations
-from .core import Case, Exercise, Mistake, register
+from ... import geometry as g
+from ...metrics import relative_pose_error
+from ..compare import compare_angles, compare_arrays, compare_rotations
+from ..core import Case, Exercise, Mistake, register
 
 PI = np.pi
 

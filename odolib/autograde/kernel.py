@@ -4,7 +4,7 @@ nbgrader's autograde executes a notebook with nbclient, which asks a kernel mana
 the kernel of the notebook's kernelspec. :class:`SandboxKernelManager` is that manager with
 three changes:
 
-* the kernelspec's command is wrapped by :func:`odolib.grading.sandbox.bwrap_command`
+* the kernelspec's command is wrapped by :func:`odolib.autograde.sandbox.bwrap_command`
   (namespaces, unprivileged user, resource limits, read-only environment);
 * the kernel's channels use ZeroMQ's IPC transport (Unix sockets) in a private runtime folder,
   the only folder the kernel shares with the grader: the sandbox has a network namespace of
@@ -12,7 +12,7 @@ three changes:
 * interrupts are sent as ``interrupt_request`` messages on the control channel (the signal
   of the default mode would reach the sandbox's outer process, not the kernel).
 
-Each manager holds one user slot (see :func:`odolib.grading.sandbox.claim_slot`) from the
+Each manager holds one user slot (see :func:`odolib.autograde.sandbox.claim_slot`) from the
 kernel's start to its cleanup, so concurrent kernels never share a user id.
 """
 

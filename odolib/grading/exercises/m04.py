@@ -19,11 +19,11 @@ import functools
 
 import numpy as np
 
-from .. import camera, direct, epipolar, features, visual_odometry
-from ..alignment import umeyama
-from ..geometry import invert_pose, rot_x, rot_y, rot_z, rotation_angle, se3, so3_exp
-from .compare import compare_arrays
-from .core import Case, Exercise, Mistake, register
+from ... import camera, direct, epipolar, features, visual_odometry
+from ...alignment import umeyama
+from ...geometry import invert_pose, rot_x, rot_y, rot_z, rotation_angle, se3, so3_exp
+from ..compare import compare_arrays
+from ..core import Case, Exercise, Mistake, register
 from .m02 import ransac_variant
 
 KINECT = np.array([[525.0, 0.0, 319.5], [0.0, 525.0, 239.5], [0.0, 0.0, 1.0]])
@@ -793,8 +793,8 @@ def _bumpy_depth(rng, shape=(30, 40)):
 def _rendered_scene():
     """A small rendered scene (poster wall, carpet, brick wall, two boxes) and its renderer,
     160x120, built once per process."""
-    from ..camera import PinholeCamera
-    from ..sim.render import RenderOptions, RgbdRenderer, box_facets, rect_facet
+    from ...camera import PinholeCamera
+    from ...sim.render import RenderOptions, RgbdRenderer, box_facets, rect_facet
     cam = PinholeCamera(130.0, 130.0, 79.5, 59.5, 160, 120)
     rng = np.random.default_rng(5)
     facets = rect_facet([3.0, 0.0, 0.0], [-1, 0, 0], 8.0, 6.0, "poster", max_size=1.0)
@@ -822,7 +822,7 @@ def _rendered_pair(name: str):
     images, noisy depth), cached per process."""
     import cv2
 
-    from ..camera import T_BODY_OPTICAL
+    from ...camera import T_BODY_OPTICAL
     cam, r = _rendered_scene()
     (rz, ry, rx), t = _BODY_MOTIONS[name]
     base = se3(rot_z(0.2), [0.0, 0.3, 0.0])
@@ -1023,7 +1023,7 @@ def _da_basic(rng):
 
 def _da_hidden(rng):
     I0, D0, I1, K, T = _rendered_pair("large")
-    from ..geometry import se3_exp, se3_log
+    from ...geometry import se3_exp, se3_log
     T_close = se3_exp(0.9 * se3_log(T))
     return [
         _da_case("a motion of 7.5 cm and 5.3 deg (about 12 px): too large for a single pyramid "

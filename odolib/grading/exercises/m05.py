@@ -20,11 +20,11 @@ import functools
 
 import numpy as np
 
-from .. import consistency, filters, fusion, madgwick, motion_models
-from ..fusion_runs import simulate_drive
-from ..geometry import quat_multiply, wrap_angle
-from .compare import compare_arrays, compare_scalar, compare_tuple, describe, result_array
-from .core import Case, Exercise, Mistake, register
+from ... import consistency, filters, fusion, madgwick, motion_models
+from ...fusion_runs import simulate_drive
+from ...geometry import quat_multiply, wrap_angle
+from ..compare import compare_arrays, compare_scalar, compare_tuple, describe, result_array
+from ..core import Case, Exercise, Mistake, register
 
 PI = np.pi
 
@@ -534,7 +534,7 @@ def _mw_variant(q, gyro, accel, dt, beta=madgwick.BETA_IMU, half=True, normalise
 
 
 def _q_from_rpy(r, p, y):
-    from ..geometry import matrix_to_quat, rpy_to_matrix
+    from ...geometry import matrix_to_quat, rpy_to_matrix
     return matrix_to_quat(rpy_to_matrix(r, p, y))
 
 

@@ -22,10 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geodesy import geodetic_to_enu
-from ..proprioceptive import imu_dead_reckoning_2d, integrate_yaw_rate, wheel_odometry
-from .compare import compare_arrays, result_array
-from .core import Case, Exercise, Mistake, register
+from ...geodesy import geodetic_to_enu
+from ...proprioceptive import imu_dead_reckoning_2d, integrate_yaw_rate, wheel_odometry
+from ..compare import compare_arrays, result_array
+from ..core import Case, Exercise, Mistake, register
 
 PI = np.pi
 

@@ -22,7 +22,7 @@ the workers start, so that no two workers create its tables at the same time.
 
 Command line (run in the course folder; ``make autograde ASSIGNMENT=... JOBS=N`` calls it)::
 
-    python -m odolib.grading.shard m00_foundations --jobs 2 [--shard 1/2] [--force]
+    python -m odolib.autograde.shard m00_foundations --jobs 2 [--shard 1/2] [--force]
 """
 
 from __future__ import annotations
@@ -278,7 +278,7 @@ def grade(assignment: str, course_dir: str | Path = ".", jobs: int = 2, shard: t
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m odolib.grading.shard",
+    parser = argparse.ArgumentParser(prog="python -m odolib.autograde.shard",
                                      description="Autograde an assignment with N parallel workers "
                                                  "(run in the course folder).")
     parser.add_argument("assignment")

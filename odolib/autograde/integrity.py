@@ -5,7 +5,7 @@ For every submitted notebook of an assignment the report lists
 * **test cells deleted or altered** -- compared with the release the student received: a
   graded or locked cell that is missing, whose nbgrader metadata was removed or changed
   (points, flags, ``grade_id``), or whose source was edited (nbgrader restores the source of
-  test cells when grading; a deleted one scores 0, see :mod:`odolib.grading.testcells`);
+  test cells when grading; a deleted one scores 0, see :mod:`odolib.autograde.testcells`);
 * **suspicious patterns in the student's cells** -- found in the code's syntax tree, not by
   running it: monkeypatching numpy, ``odolib`` (``odolib.grading``!) or builtins; rebinding a
   name the test cells call (``check = ...``); reading the kernel's history (``In``, ``Out``,
@@ -21,7 +21,7 @@ and obfuscated code can hide from any static reading. Nothing here changes a gra
 
 Command line (in the course folder; ``make integrity ASSIGNMENT=...``)::
 
-    python -m odolib.grading.integrity m00_foundations
+    python -m odolib.autograde.integrity m00_foundations
 
 writes ``integrity/<assignment>.md`` (for reading) and ``integrity/<assignment>.csv`` (one row
 per flag) in the course folder; ``make autograde`` writes them after grading.
@@ -556,7 +556,7 @@ def write_report(assignment: str, course_dir: str | Path = ".", out_dir: str | P
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m odolib.grading.integrity",
+    parser = argparse.ArgumentParser(prog="python -m odolib.autograde.integrity",
                                      description="Write the integrity report of an assignment (run in the course folder).")
     parser.add_argument("assignment")
     parser.add_argument("--course", default=".", help="the course folder (default: here)")

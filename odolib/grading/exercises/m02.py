@@ -18,10 +18,10 @@ import functools
 
 import numpy as np
 
-from .. import geometry as g
-from ..alignment import align_trajectory, ransac_rigid, umeyama
-from .compare import compare_arrays, compare_rotations, compare_scalar, compare_tuple
-from .core import Case, Exercise, Mistake, register
+from ... import geometry as g
+from ...alignment import align_trajectory, ransac_rigid, umeyama
+from ..compare import compare_arrays, compare_rotations, compare_scalar, compare_tuple
+from ..core import Case, Exercise, Mistake, register
 
 # --------------------------------------------------------------------------------------------
 # Data

@@ -15,7 +15,7 @@ gradebook does not know made the whole notebook fail to grade. Two preprocessors
     "needs manual grade" flag, and puts a note at the top of the notebook (and so of the
     feedback) that names the cells and says why they scored 0.
 
-The integrity report (:mod:`odolib.grading.integrity`) lists the same cells for the
+The integrity report (:mod:`odolib.autograde.integrity`) lists the same cells for the
 instructor. To restore deleted test cells and grade them instead, set
 ``c.OverwriteCells.add_missing_cells = True`` (nbgrader's own option); then nothing is missing
 here.
