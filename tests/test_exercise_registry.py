@@ -11,12 +11,16 @@ import nbformat
 import pytest
 
 from odolib.grading import CheckFailed, check, exercise_ids, get_exercise
+from odolib.grading.hidden import load_hidden
 
 from ._nbgrader import nbg
 from .conftest import MODULES, REPO
 
 PREFIXES = sorted({m.split("_", 1)[0] for m in MODULES})
 IDS = [i for p in PREFIXES for i in exercise_ids(p)]
+HIDDEN = REPO / "course" / "hidden"
+for _prefix in PREFIXES:  # the instructor's hidden groups, so that every group is checked
+    load_hidden(_prefix, HIDDEN)
 
 
 def _unguarded(ex):

@@ -1,18 +1,33 @@
-"""The shortcut guard: detect calls to forbidden functions while the student's function runs.
+"""The shortcut guard: refuse calls of forbidden code while the student's function runs.
 
-An exercise lists what may not be used for its job: the reference implementation in ``odolib``
-and library shortcuts such as ``cv2.estimateAffine3D``. The guard installs a profile hook
-(``sys.setprofile`` and ``threading.setprofile``) for the duration of the student's call, which
-sees every Python function call (by its code object, so aliases such as
-``from odolib.alignment import umeyama as u`` are caught) and every call of a compiled function
-(by module and qualified name). The first forbidden call is recorded and a ``ShortcutUsed``
-exception is raised into the student's code; the check fails with a message naming the function
-even if the student's code catches the exception.
+An exercise's policy (:mod:`odolib.grading.policy`) names what may not do its job:
+
+* **modules** (``"odolib.geometry"``, ``"scipy.spatial.transform"``, ``"evo"``): every function,
+  method and class defined in the module or any of its submodules;
+* **callables** (``"numpy.linalg.inv"``, ``"cv2.estimateAffine3D"``, ``"scipy.spatial.cKDTree"``):
+  that object only (a class: its methods too);
+* **allowed** exceptions inside a forbidden module (``"odolib.alignment.umeyama"`` in
+  ``rgbd_motion``), with everything they call themselves.
+
+The guard installs a profile hook (``sys.setprofile`` and ``threading.setprofile``) for the
+duration of the student's call. It sees every Python function call -- by its code object, so
+aliases such as ``from odolib.alignment import umeyama as u`` are caught, and by the module the
+code was defined in (``frame.f_globals["__name__"]``) for module rules -- and every call of a
+compiled function (by module and qualified name). Cython functions and extension classes emit
+no profile events at all; those of the policy are swapped for tripwires in every loaded module
+and in the student's namespaces for the duration of the call. The first forbidden call is
+recorded and a ``ShortcutUsed`` exception is raised into the student's code; the check fails
+with a message naming the function even if the student's code catches the exception.
+
+The guard runs inside the student's own kernel, so code written to switch it off (patching
+this module, ``sys.setprofile``) can: the integrity report (:mod:`odolib.autograde.integrity`)
+flags such code for the instructor (course/README.md, section 10).
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib
 import inspect
 import sys
@@ -34,15 +49,28 @@ class ShortcutUsed(BaseException):
 
 @dataclass
 class Forbidden:
-    """The resolved set of forbidden callables: Python code objects and compiled-function keys."""
+    """The resolved policy: module prefixes, Python code objects, compiled-function keys,
+    compiled objects to swap for tripwires, and the allowed exceptions."""
 
+    modules: tuple[str, ...] = ()                  # forbidden module names (and their submodules)
     codes: dict = field(default_factory=dict)      # id(code object) -> dotted name
-    keep: list = field(default_factory=list)       # the code objects, kept alive while guarded
-    swaps: list = field(default_factory=list)      # (dotted name, compiled object) replaced by a tripwire
     c_keys: dict = field(default_factory=dict)     # (module, qualname) -> dotted name
+    swaps: list = field(default_factory=list)      # (dotted name, compiled object) replaced by a tripwire
+    allowed_codes: dict = field(default_factory=dict)   # id(code object) -> code (kept alive)
+    allowed_c: set = field(default_factory=set)    # (module, qualname) of allowed compiled callables
+    keep: list = field(default_factory=list)       # code objects kept alive while resolved
 
     def __bool__(self) -> bool:
-        return bool(self.codes or self.c_keys or self.swaps)
+        return bool(self.modules or self.codes or self.c_keys or self.swaps)
+
+    def module_of(self, name: str | None) -> str | None:
+        """The forbidden module that ``name`` (a module's ``__name__``) belongs to, if any."""
+        if not name:
+            return None
+        for prefix in self.modules:
+            if name == prefix or name.startswith(prefix + "."):
+                return prefix
+        return None
 
 
 def _import_longest(dotted: str):
@@ -54,6 +82,8 @@ def _import_longest(dotted: str):
             obj = importlib.import_module(modname)
         except ImportError:
             continue
+        except Exception:  # a package that fails on import cannot be called either
+            return None, False
         try:
             for attr in parts[i:]:
                 obj = getattr(obj, attr)
@@ -63,68 +93,185 @@ def _import_longest(dotted: str):
     return None, False
 
 
-def _add(target, name: str, out: Forbidden) -> None:
+def _is_python(obj) -> bool:
+    return isinstance(obj, (types.FunctionType, types.MethodType, staticmethod, classmethod, property))
+
+
+_HEAPTYPE = 1 << 9
+
+
+def _compiled_without_events(obj) -> bool:
+    """Cython functions, and classes that are not Python classes (Cython's and C extension
+    types) or have Cython methods: calling them emits no profile event."""
+    if isinstance(obj, type):
+        if obj.__module__ == "builtins":
+            return False
+        return not (obj.__flags__ & _HEAPTYPE) or _cython_methods(obj)
+    return "cython" in type(obj).__name__.lower()
+
+
+def _cython_methods(cls: type) -> bool:
+    try:
+        return any("cython" in type(v).__name__.lower() for v in vars(cls).values())
+    except TypeError:
+        return False
+
+
+def _add_callable(target, name: str, out: Forbidden, codes: dict, c_keys: dict) -> None:
     target = inspect.unwrap(target) if callable(target) else target
     if isinstance(target, (staticmethod, classmethod)):
         target = target.__func__
+    if isinstance(target, property):
+        for part in (target.fget, target.fset):
+            if part is not None:
+                _add_callable(part, name, out, codes, c_keys)
+        return
     if isinstance(target, types.MethodType):
         target = target.__func__
     if isinstance(target, types.FunctionType):
-        out.codes[id(target.__code__)] = name
+        codes[id(target.__code__)] = name
         out.keep.append(target.__code__)
         return
     if isinstance(target, type):
         for attr, value in vars(target).items():
-            if isinstance(value, (types.FunctionType, staticmethod, classmethod)):
-                _add(value, f"{name}.{attr}", out)
+            if _is_python(value):
+                _add_callable(value, f"{name}.{attr}", out, codes, c_keys)
             elif callable(value) and not isinstance(value, type):
                 qual = getattr(value, "__qualname__", None)
                 if qual:
-                    out.c_keys[(getattr(value, "__module__", None) or target.__module__, qual)] = name
-        # compiled classes: calls of their methods are reported as c_calls; the class itself is
-        # swapped for a tripwire where the student's code can reach it (Cython classes and
-        # functions emit no profile events at all)
-        out.c_keys[(target.__module__, target.__qualname__)] = name
-        out.swaps.append((name, target))
+                    c_keys[(getattr(value, "__module__", None) or target.__module__, qual)] = name
+        c_keys[(target.__module__, target.__qualname__)] = name
+        out.swaps.append((name, target))  # instantiating a compiled class emits no event
         return
     qual = getattr(target, "__qualname__", None) or getattr(target, "__name__", None)
     if qual is not None:
-        out.c_keys[(getattr(target, "__module__", None), qual)] = name
-    if not isinstance(target, types.BuiltinFunctionType):  # e.g. a Cython function
+        c_keys[(getattr(target, "__module__", None), qual)] = name
+    if not isinstance(target, types.BuiltinFunctionType) and _compiled_without_events(target):
         out.swaps.append((name, target))
 
 
-def resolve(names: list[str]) -> Forbidden:
-    """Resolve dotted names (``"cv2.estimateAffine3D"``, ``"odolib.alignment.umeyama"``,
-    ``"scipy.spatial.cKDTree"``) to a Forbidden set. Names whose package is not installed are
-    skipped: a student cannot call them either."""
+def _compiled_members(module: types.ModuleType, prefix: str, out: Forbidden) -> None:
+    """Tripwires for the Cython objects of a forbidden module and its loaded submodules."""
+    seen = set()
+    for modname, mod in list(sys.modules.items()):
+        if mod is None or not (modname == prefix or modname.startswith(prefix + ".")):
+            continue
+        for attr, value in list(vars(mod).items()):
+            if attr.startswith("__") or id(value) in seen:
+                continue
+            seen.add(id(value))
+            owner = getattr(value, "__module__", None) or ""
+            if not (owner == prefix or owner.startswith(prefix + ".")):
+                continue
+            if _compiled_without_events(value):
+                out.swaps.append((f"{owner}.{getattr(value, '__qualname__', attr)}", value))
+
+
+@functools.lru_cache(maxsize=64)
+def _resolve(names: tuple[str, ...], allowed: tuple[str, ...]) -> Forbidden:
     out = Forbidden()
+    modules = []
     for name in names:
+        if _is_module_name(name):
+            # a module rule needs no import: code defined there is recognised by its module's
+            # name when it runs (Cython objects of loaded submodules get tripwires)
+            modules.append(name)
+            if name in sys.modules:
+                _compiled_members(sys.modules[name], name, out)
+            continue
         obj, found = _import_longest(name)
         if found and obj is not None:
-            _add(obj, name, out)
+            _add_callable(obj, name, out, out.codes, out.c_keys)
+        # not found: the package is not installed, so a student cannot call it either
+    out.modules = tuple(sorted(set(modules), key=len, reverse=True))
+    for name in allowed:
+        obj, found = _import_longest(name)
+        if found and obj is not None:
+            codes: dict = {}
+            c_keys: dict = {}
+            scratch = Forbidden()
+            _add_callable(obj, name, scratch, codes, c_keys)
+            out.keep += scratch.keep
+            out.allowed_codes.update({k: v for k, v in zip(codes, scratch.keep)})
+            out.allowed_c |= set(c_keys)
+            out.swaps = [(n, o) for n, o in out.swaps if o is not obj]
     return out
+
+
+def _is_module_name(name: str) -> bool:
+    """True if ``name`` is a module (imported or importable), not an attribute of one."""
+    if name in sys.modules:
+        return isinstance(sys.modules[name], types.ModuleType)
+    parent, _, _ = name.rpartition(".")
+    try:
+        import importlib.util
+        if parent and parent in sys.modules and not hasattr(sys.modules[parent], "__path__"):
+            return False
+        return importlib.util.find_spec(name) is not None
+    except (ImportError, ValueError, AttributeError):
+        return False
+
+
+def resolve(names: list[str], allowed: list[str] | tuple[str, ...] = ()) -> Forbidden:
+    """Resolve dotted names (modules such as ``"odolib.alignment"`` or ``"evo"``, callables such
+    as ``"cv2.estimateAffine3D"`` or ``"scipy.spatial.cKDTree"``) to a Forbidden set, with the
+    ``allowed`` callables exempt. Names whose package is not installed are skipped: a student
+    cannot call them either. Resolved sets are cached per process."""
+    return _resolve(tuple(names), tuple(allowed))
 
 
 class _Hook:
     def __init__(self, forbidden: Forbidden):
+        self.forbidden = forbidden
         self.codes = forbidden.codes
         self.c_keys = forbidden.c_keys
         self.violation: str | None = None
+        self._verdict: dict = {}        # id(code) -> (code, name or None, allowed)
+        self._allowed: list = []        # frames of allowed functions being run
+
+    def _classify(self, frame):
+        code = frame.f_code
+        hit = self._verdict.get(id(code))
+        if hit is None:
+            if id(code) in self.forbidden.allowed_codes:
+                hit = (code, None, True)
+            else:
+                name = self.codes.get(id(code))
+                if name is None:
+                    module = frame.f_globals.get("__name__") if frame.f_globals is not None else None
+                    if self.forbidden.module_of(module):
+                        name = f"{module}.{getattr(code, 'co_qualname', code.co_name)}"
+                hit = (code, name, False)
+            self._verdict[id(code)] = hit
+        return hit
 
     def __call__(self, frame, event, arg):
         if event == "call":
-            name = self.codes.get(id(frame.f_code))
-            if name is not None:
+            if self._allowed:
+                return
+            _, name, allowed = self._classify(frame)
+            if allowed:
+                self._allowed.append(frame)
+            elif name is not None:
                 self._hit(name)
-        elif event == "c_call":
-            key = (getattr(arg, "__module__", None), getattr(arg, "__qualname__", None))
+        elif event == "return":
+            if self._allowed and self._allowed[-1] is frame:
+                self._allowed.pop()
+        elif event == "c_call" and not self._allowed:
+            module = getattr(arg, "__module__", None)
+            key = (module, getattr(arg, "__qualname__", None))
+            if key in self.forbidden.allowed_c:
+                return
             name = self.c_keys.get(key)
             if name is None:
                 owner = getattr(arg, "__self__", None)
                 if owner is not None and not isinstance(owner, types.ModuleType):
                     cls = owner if isinstance(owner, type) else type(owner)
                     name = self.c_keys.get((cls.__module__, cls.__qualname__))
+                    if name is None and self.forbidden.module_of(cls.__module__):
+                        name = f"{cls.__module__}.{cls.__qualname__}"
+                elif self.forbidden.module_of(module):
+                    name = f"{module}.{key[1]}"
             if name is not None:
                 self._hit(name)
 
@@ -134,38 +281,60 @@ class _Hook:
         raise ShortcutUsed(name)
 
 
-def _tripwire(hook: "_Hook", name: str):
-    def forbidden(*args, **kwargs):
-        hook._hit(name)
-    forbidden.__name__ = name.rsplit(".", 1)[-1]
-    return forbidden
+class _Tripwire:
+    """Stands in for a compiled forbidden object: calling it, or reading an attribute of it
+    (``cKDTree(...)``, ``Rotation.from_euler``), is a forbidden call."""
+
+    def __init__(self, hook: _Hook, name: str):
+        self._hook = hook
+        self._name = name
+        self.__name__ = name.rsplit(".", 1)[-1]
+
+    def __call__(self, *args, **kwargs):
+        self._hook._hit(self._name)
+
+    def __getattr__(self, attr):
+        if attr.startswith("__") and attr.endswith("__"):
+            raise AttributeError(attr)
+        self._hook._hit(self._name)
+
+    def __instancecheck__(self, instance):
+        return False
 
 
-def _swap_in(forbidden: Forbidden, hook: "_Hook", namespaces) -> list:
+def _swap_in(forbidden: Forbidden, hook: _Hook, namespaces) -> list:
     """Replace each compiled forbidden object by a tripwire in every loaded module and in the
-    given namespaces (the student's globals); return what to restore."""
+    given namespaces (the student's globals and closure cells); return what to restore."""
     restore = []
-    for name, obj in forbidden.swaps:
-        attr = getattr(obj, "__name__", None)
-        wire = _tripwire(hook, name)
-        dicts = [vars(m) for m in list(sys.modules.values()) if m is not None and hasattr(m, "__dict__")]
-        for d in dicts:
-            if attr is not None and d.get(attr) is obj:
-                restore.append((d, attr, obj))
-                d[attr] = wire
-        for ns in namespaces:
-            if isinstance(ns, dict):
-                for key, value in list(ns.items()):
-                    if value is obj:
-                        restore.append((ns, key, obj))
-                        ns[key] = wire
-            else:  # a closure cell of the student's function
-                try:
-                    if ns.cell_contents is obj:
-                        restore.append((ns, None, obj))
-                        ns.cell_contents = wire
-                except ValueError:  # an empty cell
-                    pass
+    if not forbidden.swaps:
+        return restore
+    targets = {id(obj): (name, obj) for name, obj in forbidden.swaps}
+    wires = {key: _Tripwire(hook, name) for key, (name, _) in targets.items()}
+    for module in list(sys.modules.values()):
+        d = getattr(module, "__dict__", None)
+        if not isinstance(d, dict):
+            continue
+        for key, value in list(d.items()):
+            wire = wires.get(id(value))
+            if wire is not None and value is targets[id(value)][1]:
+                restore.append((d, key, value))
+                d[key] = wire
+    for ns in namespaces:
+        if isinstance(ns, dict):
+            for key, value in list(ns.items()):
+                wire = wires.get(id(value))
+                if wire is not None and value is targets[id(value)][1]:
+                    restore.append((ns, key, value))
+                    ns[key] = wire
+        else:  # a closure cell of the student's function
+            try:
+                value = ns.cell_contents
+            except ValueError:  # an empty cell
+                continue
+            wire = wires.get(id(value))
+            if wire is not None and value is targets[id(value)][1]:
+                restore.append((ns, None, value))
+                ns.cell_contents = wire
     return restore
 
 

@@ -50,23 +50,6 @@ def _pp_basic(rng):
     ]
 
 
-def _pp_hidden(rng):
-    return [
-        Case("non-square pixels: fx = 480, fy = 540 (which focal length goes with u?)",
-             (NONSQUARE, _points_in_view(rng, 8, NONSQUARE))),
-        Case("far points (z = 20 ... 60 m)", (KINECT, _points_in_view(rng, 5, z=(20.0, 60.0)))),
-        Case("points far off the axis (x, y as large as z): z, not the range, divides",
-             (KINECT, np.array([[2.0, 1.5, 2.0], [-1.0, -1.0, 1.0], [3.0, -2.0, 2.5]]))),
-        Case("a single point as a (1,3) array", (KINECT, np.array([[0.3, -0.2, 1.7]]))),
-        Case("points given as a list of lists", (KINECT, [[0.1, 0.2, 1.0], [-0.4, 0.1, 3.0]])),
-        Case("200 random points", (NONSQUARE, _points_in_view(rng, 200, NONSQUARE))),
-        Case("a point behind the camera (z = -1): ValueError",
-             (KINECT, np.array([[0.0, 0.0, 2.0], [0.1, 0.1, -1.0]])), raises=ValueError),
-        Case("a point on the camera plane (z = 0): ValueError",
-             (KINECT, np.array([[0.5, 0.5, 0.0]])), raises=ValueError),
-    ]
-
-
 def _pp_no_divide(K, P):  # noqa: D401 - a mistake model
     P = np.asarray(P, float)
     return (P @ np.asarray(K).T)[:, :2]
@@ -97,7 +80,7 @@ def _pp_no_centre(K, P):
 register(Exercise(
     id="m04.project_points", function="project_points", reference=camera.project_points,
     signature="project_points(K, points_cam) -> (N,2)",
-    groups={"basic": _pp_basic, "hidden": _pp_hidden},
+    groups={"basic": _pp_basic},
     compare=lambda got, exp: compare_arrays(got, exp, atol=1e-7, rtol=1e-9),
     mistakes=[
         Mistake("the division by z is missing: u = fx x/z + cx, v = fy y/z + cy (the perspective "
@@ -133,24 +116,6 @@ def _bp_basic(rng):
     ]
 
 
-def _bp_hidden(rng):
-    return [
-        Case("non-square pixels: fx = 480, fy = 540",
-             (NONSQUARE, rng.uniform([0, 0], [640, 480], (8, 2)), rng.uniform(0.5, 5, 8))),
-        Case("image corners at 3 m (far off the axis the range is much larger than z)",
-             (KINECT, np.array([[0.0, 0.0], [639.0, 0.0], [0.0, 479.0], [639.0, 479.0]]),
-              np.full(4, 3.0))),
-        Case("pixels and depths given as lists", (KINECT, [[100.0, 50.0], [400.0, 300.0]], [1.5, 2.5])),
-        Case("300 random pixels", (NONSQUARE, rng.uniform([0, 0], [640, 480], (300, 2)),
-                                   rng.uniform(0.3, 8.0, 300))),
-        Case("a missing depth (0): ValueError",
-             (KINECT, np.array([[10.0, 20.0], [30.0, 40.0]]), np.array([1.0, 0.0])), raises=ValueError),
-        Case("3 pixels but 2 depths: ValueError",
-             (KINECT, np.array([[10.0, 20.0], [30.0, 40.0], [5.0, 5.0]]), np.array([1.0, 2.0])),
-             raises=ValueError),
-    ]
-
-
 def _bp_range(K, uv, depth):
     X = camera.backproject(K, uv, np.ones(len(np.asarray(uv))))
     return X / np.linalg.norm(X, axis=1, keepdims=True) * np.asarray(depth, float)[:, None]
@@ -178,7 +143,7 @@ def _bp_times_K(K, uv, depth):
 register(Exercise(
     id="m04.backproject", function="backproject", reference=camera.backproject,
     signature="backproject(K, uv, depth) -> (N,3)",
-    groups={"basic": _bp_basic, "hidden": _bp_hidden},
+    groups={"basic": _bp_basic},
     compare=lambda got, exp: compare_arrays(got, exp, atol=1e-9, rtol=1e-9),
     mistakes=[
         Mistake("the depth was used as the range along the ray: a depth image stores z, so "
@@ -294,33 +259,6 @@ def _md_basic(rng):
     ]
 
 
-def _md_hidden(rng):
-    a1, a2 = _binary_set(rng, 40, 10, 15)
-    c1, c2 = _binary_set(rng, 30, 5, 20, ratio=0.7, cross_check=False)
-    f1, f2 = _float_set(rng, 60, 20, 30, dim=128)
-    b1, b2 = _ambiguous_binary(rng)
-    s1, s2 = _shared_neighbour_float(rng)
-    q1, q2 = _squared_ratio_trap()
-    e1, e2 = _binary_set(rng, 5, 0, 0)
-    return [
-        Case("binary descriptors, 40 copies, 10 + 15 distractors", (a1, a2), {"ratio": 0.8, "cross_check": True}),
-        Case("binary descriptors, ratio 0.7 and no cross-check", (c1, c2), {"ratio": 0.7, "cross_check": False}),
-        Case("128-d float descriptors, 60 copies, 20 + 30 distractors", (f1, f2),
-             {"ratio": 0.8, "cross_check": True}),
-        Case("the ambiguous descriptor with ratio=None (no ratio test: it is kept)", (b1, b2),
-             {"ratio": None, "cross_check": True}),
-        Case("the shared nearest neighbour without the cross-check (both pairs are kept)", (s1, s2),
-             {"ratio": 0.8, "cross_check": False}),
-        Case("nearest at distance 0.85, second at 1.0 with ratio 0.8: the ratio is on distances, "
-             "not squared distances", (q1, q2), {"ratio": 0.8, "cross_check": True}),
-        Case("the default arguments (ratio=0.8, cross_check=True)", (a1, a2)),
-        Case("five binary descriptors and their exact copies shuffled", (e1, e2),
-             {"ratio": 0.8, "cross_check": True}),
-        Case("no descriptors in the second image: no matches, an empty (0, 2) array",
-             (a1, np.zeros((0, 32), np.uint8)), {"ratio": 0.8, "cross_check": True}),
-    ]
-
-
 def _pairs_of(value):
     if value is None:
         return None, "your function returned None (a missing `return`?)"
@@ -374,7 +312,7 @@ def _md_squared(d1, d2, ratio=0.8, cross_check=True):
 register(Exercise(
     id="m04.match_descriptors", function="match_descriptors", reference=features.match_descriptors,
     signature="match_descriptors(d1, d2, ratio=0.8, cross_check=True) -> (M,2)",
-    groups={"basic": _md_basic, "hidden": _md_hidden},
+    groups={"basic": _md_basic},
     compare=_compare_matches,
     mistakes=[
         Mistake("the ratio test was applied to squared distances (d₁² < ratio · d₂² is a looser "
@@ -522,7 +460,7 @@ NO_REFIT = ("the inliers are right, but T is not the least-squares fit of all in
 register(Exercise(
     id="m04.rgbd_motion", function="rgbd_motion", reference=visual_odometry.rgbd_motion,
     signature="rgbd_motion(pts_ref, pts_cur, threshold=0.05, iterations=500, seed=0) -> (T, inliers)",
-    groups={"basic": lambda rng: _rgbd_basic(rng), "hidden": lambda rng: _rgbd_hidden(rng)},
+    groups={"basic": lambda rng: _rgbd_basic(rng)},
     compare=_compare_rgbd,
     mistakes=[
         Mistake(NO_RANSAC, wrong=_rgbd_all_points),
@@ -549,34 +487,6 @@ def _rgbd_basic(rng):
                    "threshold 5 cm", P, Q, truth, 0.05, seed=1),
         _rgbd_case("40 matches, none of them wrong", P2, Q2, truth2, 0.05, seed=2),
     ]
-
-
-def _rgbd_hidden(rng):
-    cases = []
-    P, Q, _, truth = _rgbd_problem(rng, 120, 0.6)
-    cases.append(_rgbd_case("120 matches, 60 % wrong, 1000 iterations", P, Q, truth, 0.05,
-                            iterations=1000, seed=11))
-    P, Q, _, truth = _rgbd_problem(rng, 80, 0.25, planar=True)
-    cases.append(_rgbd_case("all points on one wall (coplanar), 25 % wrong", P, Q, truth, 0.05, seed=12))
-    P, Q, _, truth = _rgbd_problem(rng, 90, 0.35, rot_deg=25.0, trans=0.3)
-    cases.append(_rgbd_case("a fast motion: 25 deg and 30 cm between the frames, 35 % wrong", P, Q,
-                            truth, 0.05, seed=13))
-    P, Q, _, truth = _rgbd_problem(rng, 400, 0.4)
-    cases.append(_rgbd_case("400 matches, 40 % wrong", P, Q, truth, 0.05, seed=14))
-    P, Q, _, truth = _rgbd_problem(rng, 70, 0.3, threshold=0.02, noise=0.3)
-    cases.append(_rgbd_case("a tighter threshold (2 cm) with less noise, 30 % wrong", P, Q, truth,
-                            0.02, seed=15))
-    P, Q, _, truth = _rgbd_problem(rng, 60, 0.3, rot_deg=0.0, trans=0.0)
-    cases.append(_rgbd_case("the camera did not move (T = identity up to noise), 30 % wrong", P, Q,
-                            truth, 0.05, seed=16))
-    P, Q, _, truth = _rgbd_problem(rng, 60, 0.3)
-    cases.append(_rgbd_case("seed=None (any seed must work), 30 % wrong", P, Q, truth, 0.05, seed=None))
-    cases += [
-        Case("only 2 matches: ValueError", (P[:2], Q[:2]), {"threshold": 0.05}, raises=ValueError),
-        Case("10 reference points but 9 current points: ValueError", (P[:10], Q[:9]),
-             {"threshold": 0.05}, raises=ValueError),
-    ]
-    return cases
 
 
 # ==================================================================== essential_eight_point
@@ -692,22 +602,6 @@ def _ee_basic(rng):
     ]
 
 
-def _ee_hidden(rng):
-    return [
-        _exact_case(rng, "noise-free, forward motion (the epipole inside the image)", 25,
-                    direction=[0.05, 0.02, 1.0]),
-        _exact_case(rng, "noise-free, sideways motion", 25, direction=[1.0, 0.1, 0.0]),
-        _exact_case(rng, "noise-free, a 25 deg rotation", 40, rot_deg=25.0),
-        _noisy_case(rng, "150 noisy correspondences", 150, 1e-3),
-        _noisy_case(rng, "40 correspondences with more noise (1 px)", 40, 2e-3, baseline=0.6),
-        _noisy_case(rng, "noisy forward motion", 100, 1e-3, direction=[0.1, 0.0, 1.0], baseline=0.6),
-        _noisy_case(rng, "noisy, a 20 deg rotation", 80, 1e-3, rot_deg=20.0),
-        Case("only 7 correspondences: ValueError", _two_views(rng, 7)[:2], raises=ValueError),
-        Case("10 points in the first image, 9 in the second: ValueError",
-             (lambda a: (a[0], a[1][:9]))(_two_views(rng, 10)), raises=ValueError),
-    ]
-
-
 def _ee_linear(x1, x2, rank2=False):
     """The normalised eight-point without the final enforcement (or with rank 2 only)."""
     a, b = np.asarray(x1, float), np.asarray(x2, float)
@@ -749,7 +643,7 @@ register(Exercise(
     id="m04.essential_eight_point", function="essential_eight_point",
     reference=epipolar.essential_eight_point,
     signature="essential_eight_point(x1, x2) -> (3,3)",
-    groups={"basic": _ee_basic, "hidden": _ee_hidden},
+    groups={"basic": _ee_basic},
     compare=_compare_essential,
     mistakes=[
         Mistake("x1 and x2 play swapped roles (your E is the transpose): the constraint is "
@@ -854,36 +748,6 @@ def _pr_basic(rng):
     ]
 
 
-def _pr_hidden(rng):
-    I = _smooth_image(rng)
-    I2 = _smooth_image(rng)
-    D = _bumpy_depth(rng)
-    holes = D.copy()
-    holes[5:9, 10:20] = 0.0
-    holes[20, 3] = np.nan
-    holes[0, :] = 0.0
-    T = se3(so3_exp([0.01, -0.02, 0.015]), [0.02, -0.01, 0.03])
-    big = se3(t=[0.4, 0.0, 0.0])                                  # many pixels leave the image
-    behind = se3(t=[0.0, 0.0, -3.0])
-    K2 = np.array([[36.0, 0.0, 20.0], [0.0, 48.0, 15.5], [0.0, 0.0, 1.0]])
-    I0, D0, I1, Kr, Tr = _rendered_pair("medium")
-    return [
-        Case("a depth image with holes (0 = missing, and one NaN): those pixels have no residual",
-             (I, holes, I2, SMALL_K, T)),
-        Case("a large sideways motion: pixels whose point leaves the current image are dropped",
-             (I, D, I2, SMALL_K, big)),
-        Case("the camera moved 3 m forward past the scene: every point is behind it, no "
-             "residuals (an empty array)", (I, D, I2, SMALL_K, behind)),
-        Case("random smooth images and a random small motion", (I, D, I2, SMALL_K, T)),
-        Case("non-square pixels fx = 36, fy = 48 and an off-centre principal point",
-             (I, D, I2, K2, T)),
-        Case("the inverse motion (T maps reference into current coordinates, not back)",
-             (I, D, I2, SMALL_K, invert_pose(T))),
-        Case("a rendered RGB-D pair (160x120) and its true motion", (I0, D0, I1, Kr, Tr)),
-        Case("uint8 images", (np.round(I).astype(np.uint8), D, np.round(I2).astype(np.uint8), SMALL_K, T)),
-    ]
-
-
 def _pr_variant(I_ref, D_ref, I_cur, K, T, *, nearest=False, reverse=False):
     r, mask = direct.photometric_residuals(I_ref, D_ref, I_cur, K, T, return_mask=True)
     if nearest:
@@ -918,7 +782,7 @@ register(Exercise(
     id="m04.photometric_residuals", function="photometric_residuals",
     reference=direct.photometric_residuals,
     signature="photometric_residuals(I_ref, D_ref, I_cur, K, T) -> (M,)",
-    groups={"basic": _pr_basic, "hidden": _pr_hidden},
+    groups={"basic": _pr_basic},
     compare=lambda got, exp: compare_arrays(got, exp, atol=1e-6, rtol=1e-9),
     mistakes=[
         Mistake("the sign is reversed: the residual is r = I_cur(warped pixel) − I_ref(pixel).",
@@ -1021,27 +885,10 @@ def _da_basic(rng):
     ]
 
 
-def _da_hidden(rng):
-    I0, D0, I1, K, T = _rendered_pair("large")
-    from ...geometry import se3_exp, se3_log
-    T_close = se3_exp(0.9 * se3_log(T))
-    return [
-        _da_case("a motion of 7.5 cm and 5.3 deg (about 12 px): too large for a single pyramid "
-                 "level, levels=3", "large", hint=LARGE_HINT, levels=3),
-        _da_case("another large motion (7 cm, 5 deg) with levels=4", "large2", hint=LARGE_HINT,
-                 levels=4),
-        Case("the large motion with a good initial guess T_init (90 % of the way) and levels=1",
-             (I0, D0, I1, K), {"T_init": T_close, "levels": 1}, verify=_da_verify(T)),
-        _da_case("the camera moves 6 cm along its optical axis", "forward", levels=3),
-        _da_case("a pure pan of 1.7 deg", "pan", levels=3),
-        _da_case("the small motion with levels=2", "small", levels=2),
-    ]
-
-
 register(Exercise(
     id="m04.direct_align", function="direct_align", reference=direct.direct_align,
     signature="direct_align(I_ref, D_ref, I_cur, K, T_init=None, levels=3) -> (4,4)",
-    groups={"basic": _da_basic, "hidden": _da_hidden},
+    groups={"basic": _da_basic},
     compare=_compare_pose,
     mistakes=[
         Mistake(LARGE_HINT, wrong=lambda I_ref, D_ref, I_cur, K, T_init=None, levels=3:
