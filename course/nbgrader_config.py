@@ -76,3 +76,11 @@ c.Autograde.autograde_preprocessors = [
     "nbgrader.preprocessors.CheckCellMetadata",
 ]
 c.GradingExecute.max_restarts = int(os.environ.get("ODOLIB_MAX_RESTARTS", "3"))
+
+# ---- Test cells verified by the grader (odolib/autograde/trusted.py; course/README.md, section 7) ----
+# Every test cell of check() calls is judged in the grader's own process: the hidden cases come
+# from this folder (never released, never installed), seeded by the course secret and the student
+# id; the kernel only runs the student's function on their inputs. The secret is created on the
+# first autograde as <course root>/.course-secret (mode 600, git-ignored): keep it, regrades need
+# it. Generated hidden sequences are cached in <course root>/.grading-cache (never shown to a kernel).
+c.TrustedChecks.hidden_cases = os.path.join(HERE, "hidden")

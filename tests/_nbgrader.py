@@ -87,8 +87,21 @@ def make_course(tmp: Path, modules: list[str]) -> Course:
         "c.CourseDirectory.release_directory = 'release'\n"
         f"c.CourseDirectory.db_url = 'sqlite:///{root / 'gradebook.db'}'\n"
         f"c.Exchange.root = {str(tmp / 'exchange')!r}\n"
+        f"c.TrustedChecks.cache_dir = {str(GRADER_CACHE)!r}\n"
         + sandbox_config())
+    write_secret(root / ".course-secret")
     return Course(root)
+
+
+#: The tests' course secret (fixed, so that the hidden sequences cached in GRADER_CACHE are reused
+#: from one test run to the next) and the grader-private cache of those sequences.
+TEST_SECRET = "odolib-test-secret-not-for-real-courses-0123456789abcdef"
+GRADER_CACHE = REPO / ".grader-cache-tests"
+
+
+def write_secret(path: Path, secret: str = TEST_SECRET) -> None:
+    path.write_text(secret + "\n")
+    path.chmod(0o600)
 
 
 # ------------------------------------------------------------------------------ submissions

@@ -32,17 +32,20 @@ from __future__ import annotations
 
 import os
 import signal
+from pathlib import Path
 
 from jupyter_client.manager import AsyncKernelManager
 from jupyter_core.utils import ensure_async, run_sync
 from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from nbclient.client import NotebookClient
-from nbformat.v4 import new_output
+from nbformat.v4 import new_code_cell, new_output
 from nbgrader.preprocessors import Execute
 from traitlets import Bool, Dict, Integer
 
+from ..grading.core import evaluate
 from .kernel import SandboxKernelManager, SandboxUnavailable
 from .sandbox import status, unsandboxed_allowed
+from .trusted import RUNNER, Exchange, TrustedChecks, cases_for, cell_outputs, is_test_cell, parse_test_cell
 
 __all__ = ["GradingExecute"]
 
@@ -124,14 +127,67 @@ class GradingExecute(Execute):
             self._kernel_kwargs["env"] = {**os.environ, "JPY_SESSION_NAME": session_name}
         self._output_used: dict[int, int] = {}
         self._output_dropped: dict[int, int] = {}
-        with self.setup_kernel(**self._kernel_kwargs):
-            assert self.kc is not None
-            info_msg = self.wait_for_reply(self.kc.kernel_info())
-            assert info_msg
-            self.nb.metadata["language_info"] = info_msg["content"]["language_info"]
-            self._run_cells(resources)
+        self._trusted = TrustedChecks(parent=self)
+        self._trusted_context = None
+        self._temp_exchange = None
+        try:
+            with self.setup_kernel(**self._kernel_kwargs):
+                assert self.kc is not None
+                info_msg = self.wait_for_reply(self.kc.kernel_info())
+                assert info_msg
+                self.nb.metadata["language_info"] = info_msg["content"]["language_info"]
+                self._run_cells(resources)
+        finally:
+            if self._temp_exchange is not None:
+                self._temp_exchange.close()
         self.set_widgets_metadata()
         return self.nb, self.resources
+
+    # ------------------------------------------------------------- test cells verified here
+
+    def _course_root(self) -> Path:
+        root = self.config.get("CourseDirectory", {}).get("root")
+        return Path(root) if root else Path.cwd()
+
+    def _context(self):
+        if self._trusted_context is None:
+            student = (self.resources.get("nbgrader") or {}).get("student") or "unknown-student"
+            root = self._course_root()
+            self._trusted_context = (self._trusted.context(student, root), self._trusted.folder(root))
+        return self._trusted_context
+
+    def _exchange(self) -> Exchange:
+        exchange = getattr(self.km, "exchange", None)
+        if exchange is None:
+            if self._temp_exchange is None:
+                self._temp_exchange = Exchange.temporary()
+            exchange = self._temp_exchange
+        return exchange
+
+    def _run_trusted(self, cell, index: int, calls) -> None:
+        """A test cell of check() calls, verified by the grader (odolib.autograde.trusted): the
+        cases are made here, the kernel only runs the student's function on their inputs."""
+        ctx, folder = self._context()
+        results, outcomes = [], []
+        for call in calls:
+            ex, cases, label = cases_for(call, ctx, folder)
+            exchange = self._exchange()
+            request, result = exchange.request(ex, call.function, cases)
+            runner = new_code_cell(RUNNER.format(request=str(request)))
+            try:
+                self.execute_cell(runner, index, store_history=False)
+                outs = exchange.result(result, len(cases), call.function)
+            finally:
+                self.nb.cells[index] = cell  # nbclient puts the executed (runner) cell in its place
+                exchange.done(request, result)
+                self._output_dropped.pop(index, None)
+                self._output_used.pop(index, None)
+            results.append(evaluate(ex, call.function, cases, outs, label))
+            outcomes.append(outs)
+        points = float(cell.metadata["nbgrader"].get("points", 0) or 0)
+        cell.outputs, score = cell_outputs(results, outcomes, points)
+        self.log.info("cell %d (%s): verified by the grader, %g of %g", index,
+                      cell.metadata["nbgrader"].get("grade_id"), score, points)
 
     def _run_cells(self, resources) -> None:
         ran: list[int] = []  # cells that ran to the end in the current kernel's history
@@ -143,8 +199,12 @@ class GradingExecute(Execute):
             if stopped is not None:
                 cell.outputs = [self._error("NotRun", stopped)]
                 continue
+            calls = parse_test_cell(cell.source) if self._trusted.enabled and is_test_cell(cell) else None
             try:
-                self.preprocess_cell(cell, resources, index)
+                if calls:
+                    self._run_trusted(cell, index, calls)
+                else:
+                    self.preprocess_cell(cell, resources, index)
             except DeadKernelError:
                 failure = self._error("KernelDied", f"the kernel {_describe_exit(self._exit_status())} while "
                                       "this cell ran, so this cell scores 0; the grader started a new "
@@ -157,7 +217,8 @@ class GradingExecute(Execute):
                 self._stop_kernel()
             else:
                 self._note_dropped(cell, index)
-                ran.append(index)
+                if not calls:  # a verified test cell changes nothing in the kernel to restore
+                    ran.append(index)
                 continue
             self._note_dropped(cell, index)
             cell.outputs.append(failure)
@@ -246,7 +307,7 @@ class GradingExecute(Execute):
     def _note_dropped(self, cell, index: int) -> None:
         dropped = self._output_dropped.pop(index, 0)
         if dropped:
-            cell.outputs.append(new_output("stream", name="stderr", text=(
+            cell.outputs.append(new_output("stream", name="stdout", text=(
                 f"[grader] {dropped:,} characters of this cell's output were dropped (the limit is "
                 f"{self.max_output_bytes:,} per cell)\n")))
 

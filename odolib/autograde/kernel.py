@@ -86,6 +86,22 @@ class SandboxKernelManager(AsyncKernelManager):
             raise
         self.connection_file = str(self._runtime / "kernel.json")
         self.ip = str(self._runtime / "kernel")  # IPC endpoints: kernel-1, kernel-2, ...
+        # the grader's requests (read-only inside) and the kernel's results (odolib.autograde.trusted)
+        for box in ("inbox", "outbox"):
+            (self._runtime / box).mkdir()
+            os.chmod(self._runtime / box, 0o755)
+        if self._slot.uid is not None:
+            os.chown(self._runtime / "outbox", self._slot.uid, self._slot.gid)
+
+    @property
+    def exchange(self):
+        """The request and result folders of trusted checks (see odolib.autograde.trusted)."""
+        from .trusted import Exchange
+        if self._runtime is None:
+            return None
+        if getattr(self, "_exchange", None) is None or self._exchange.inbox.parent != self._runtime:
+            self._exchange = Exchange(self._runtime / "inbox", self._runtime / "outbox")
+        return self._exchange
 
     async def _async_pre_start_kernel(self, **kw):
         st = status()
@@ -106,7 +122,7 @@ class SandboxKernelManager(AsyncKernelManager):
         self.kernel_spec.interrupt_mode = "message"
         files = [] if cwd == self._runtime / "work" else visible_files(cwd)
         cmd = bwrap_command(kernel_cmd, cwd=cwd, runtime=self._runtime, files=files, limits=self.limits,
-                            slot=self._slot, env=kw["env"])
+                            slot=self._slot, env=kw["env"], read_only_in_runtime=[self._runtime / "inbox"])
         kw["cwd"] = str(self._runtime)  # where the sandbox process itself starts, on the host
         # the kernel's own stdout/stderr never reach the grader's terminal or log (a student could
         # flood them or print fake log lines); stderr is kept in the runtime folder for diagnosis

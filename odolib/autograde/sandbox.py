@@ -438,7 +438,8 @@ def _system_args(made: set[Path]) -> list[str]:
 
 
 def bwrap_command(kernel_argv: list[str], *, cwd: Path, runtime: Path, files: list[Path], limits: Limits,
-                  slot: Slot, env: dict[str, str], readable: list[Path] | None = None) -> list[str]:
+                  slot: Slot, env: dict[str, str], readable: list[Path] | None = None,
+                  read_only_in_runtime: list[Path] = ()) -> list[str]:
     """The full command that runs ``kernel_argv`` in the sandbox.
 
     kernel_argv: the kernel's own command (e.g. ``python -m ipykernel_launcher -f FILE``).
@@ -449,6 +450,8 @@ def bwrap_command(kernel_argv: list[str], *, cwd: Path, runtime: Path, files: li
     env: the kernel's whole environment (see :func:`kernel_environment`); nothing else is passed.
     readable: extra read-only paths; default: :func:`python_paths`, the data cache, the
         matplotlib font cache.
+    read_only_in_runtime: folders inside ``runtime`` mounted read-only over themselves (the
+        grader's requests: the kernel can read them, neither change nor replace them).
     """
     cwd, runtime = Path(cwd), Path(runtime)
     if readable is None:
@@ -483,6 +486,8 @@ def bwrap_command(kernel_argv: list[str], *, cwd: Path, runtime: Path, files: li
                 args += ["--ro-bind", str(entry), str(entry)]
     args += _ancestors_dirs(runtime, made) + ["--bind", str(runtime), str(runtime)]
     made.add(runtime)
+    for folder in read_only_in_runtime:
+        args += ["--ro-bind", str(folder), str(folder)]
     if cwd != runtime:
         args += _ancestors_dirs(cwd, made) + ["--perms", "1777", "--size", str(limits.workdir_size),
                                               "--tmpfs", str(cwd)]

@@ -104,6 +104,7 @@ class Context:
     secret: bytes | None = None
     student: str | None = None
     cache_dir: Path | None = None
+    variants: int = 4
 
     def seed(self, *labels: object) -> int | None:
         """A seed from the course secret and ``labels`` (not the student: shared by the class),
