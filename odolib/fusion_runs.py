@@ -68,8 +68,9 @@ class DriveRun:
         return None
 
     def without_ground_truth(self) -> "DriveRun":
-        """A copy without ground truth and outlier flags (what a filter under test receives)."""
-        return replace(self, ground_truth=None, outliers=np.zeros(0, bool))
+        """A copy without ground truth, outlier flags, name and seed (what a filter under test
+        receives: nothing in it regenerates the drive)."""
+        return replace(self, ground_truth=None, outliers=np.zeros(0, bool), name="drive", seed=0)
 
     def pose0(self) -> np.ndarray:
         """(3,) the true [x, y, θ] at the first wheel epoch (the known start of the drive)."""
@@ -89,7 +90,8 @@ class DriveRun:
         return np.column_stack([x, y, np.interp(t, gt.timestamps, yaw)])
 
     def __repr__(self) -> str:
-        return (f"DriveRun({self.name!r}, seed {self.seed}, {self.wheels.t[-1]:.0f} s: {len(self.wheels)} wheel, "
+        seed = f", seed {self.seed}" if self.ground_truth is not None else ""
+        return (f"DriveRun({self.name!r}{seed}, {self.wheels.t[-1]:.0f} s: {len(self.wheels)} wheel, "
                 f"{len(self.imu)} IMU samples, {len(self.gnss)} GNSS fixes"
                 f"{'' if self.ground_truth is not None else ', no ground truth'})")
 

@@ -88,6 +88,7 @@ def make_course(tmp: Path, modules: list[str]) -> Course:
         f"c.CourseDirectory.db_url = 'sqlite:///{root / 'gradebook.db'}'\n"
         f"c.Exchange.root = {str(tmp / 'exchange')!r}\n"
         f"c.TrustedChecks.cache_dir = {str(GRADER_CACHE)!r}\n"
+        "c.TrustedChecks.variants = 2\n"
         + sandbox_config())
     write_secret(root / ".course-secret")
     return Course(root)

@@ -11,6 +11,7 @@ import nbformat
 import pytest
 
 from odolib.grading import CheckFailed, check, exercise_ids, get_exercise
+from odolib.grading.policy import Policy
 from odolib.grading.hidden import load_hidden
 
 from ._nbgrader import nbg
@@ -26,6 +27,7 @@ for _prefix in PREFIXES:  # the instructor's hidden groups, so that every group 
 def _unguarded(ex):
     ex2 = copy.copy(ex)
     ex2.shortcuts = []
+    ex2.policy = Policy()
     return ex2
 
 

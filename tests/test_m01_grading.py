@@ -4,6 +4,7 @@ diagnosis, shortcuts are refused, and the expected GNSS values agree with pymap3
 
 from __future__ import annotations
 
+import re
 import numpy as np
 import pymap3d
 import pytest
@@ -192,7 +193,7 @@ def test_reference_and_pymap3d_are_refused():
         return d
 
     assert "odolib.proprioceptive.wheel_odometry" in _message("m01.wheel_odometry", via_reference, "basic")
-    assert "pymap3d.geodetic2enu" in _message("m01.geodetic_to_enu", via_pymap3d, "basic")
+    assert re.search(r"called `pymap3d\.[\w.]*geodetic2enu`", _message("m01.geodetic_to_enu", via_pymap3d, "basic"))
     assert "odolib.geodesy.geodetic_to_ecef" in _message("m01.geodetic_to_enu", via_geodesy_ecef, "basic")
 
 

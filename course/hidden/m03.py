@@ -5,10 +5,12 @@ from __future__ import annotations
 import numpy as np
 from odolib import geometry as g
 from odolib.grading.core import Case
+from odolib.grading.hidden import GRADED_BASIC, context
+from odolib.sim.sequences import data_root
 from odolib.kernels import KERNELS
 from odolib.normals import estimate_normals
 from odolib.shapes import box_surface, outline_2d, random_pose, room_scene
-from odolib.grading.exercises.m03 import (LIDAR_SEGMENTS, _KERNEL_NAMES, _icp_case, _independent, _lo_case, _moved, _nn_case, _outlier_points, _p2l_case, _plane, _sphere)
+from odolib.grading.exercises.m03 import (_KERNEL_NAMES, _icp_case, _independent, held_back_drive, lidar_case, _moved, _nn_case, _outlier_points, _p2l_case, _plane, _sphere)
 
 
 def _nn_hidden(rng):
@@ -143,9 +145,33 @@ def _kw_hidden(rng):
     return cases
 
 
+#: The seed of the hidden drive without a course secret (a self-study reader running the
+#: solution notebook); the grader draws from ``variants`` drives seeded by the secret.
+PUBLIC_DRIVE_SEED = 3707
+
+
+def _drive_case(offset: int, what: str):
+    """One of the course's ``variants`` drives seeded by the secret, chosen per student (the
+    visible and the hidden cell get different ones); without a secret, a public drive."""
+    ctx = context()
+    if ctx.secret is not None:
+        variants = max(1, ctx.variants)
+        k = (ctx.student_seed("m03.lidar_odometry", "variant") + offset) % variants
+        seed, cache = ctx.seed("m03.lidar_odometry", "drive", k), ctx.cache_dir
+    else:
+        seed, cache = PUBLIC_DRIVE_SEED + offset, data_root() / ".grading-cache"
+    scans, gt, kiss, words = held_back_drive(seed, cache)
+    return lidar_case(f"{what}: {words}", scans, gt, kiss)
+
+
 def _lo_hidden(rng):
-    name, first, end = LIDAR_SEGMENTS["hidden"]
-    return [_lo_case("hidden", f"{end - first} held-back scans of {name}: into and through a corner")]
+    return [_drive_case(1, "held back")]
+
+
+def _lo_graded_basic(rng):
+    """The visible cell when graded: a held-back drive too (the public stretch's ground truth is
+    in every student's data folder)."""
+    return [_drive_case(0, "the visible test, graded on a held-back drive")]
 
 
 HIDDEN = {
@@ -155,5 +181,5 @@ HIDDEN = {
     'm03.estimate_normals': {'hidden': _en_hidden},
     'm03.icp_point_to_plane': {'hidden': _p2l_hidden},
     'm03.kernel_weight': {'hidden': _kw_hidden},
-    'm03.lidar_odometry': {'hidden': _lo_hidden},
+    'm03.lidar_odometry': {'hidden': _lo_hidden, GRADED_BASIC: _lo_graded_basic},
 }

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 from odolib import consistency
 from odolib.grading.core import Case
-from odolib.grading.exercises.m05 import (FUSION_DEFAULTS, GROUP_SEEDS, NEES_MIN_INSIDE, NEES_PROBABILITY, PI, _compare_update_precise, _cv_model, _drive, _ekf_case, _errors, _fd_verify, _format_problem, _q_from_rpy, _reference_stats, _spd)
+from odolib.grading.hidden import GRADED_BASIC
+from odolib.grading.exercises.m05 import (FUSION_DEFAULTS, NEES_MIN_INSIDE, NEES_PROBABILITY, PI, _compare_update_precise, _cv_model, _drive, ekf_case, _errors, _fd_verify, _format_problem, _q_from_rpy, _reference_stats, _spd)
 
 
 def _kfp_hidden(rng):
@@ -122,12 +123,28 @@ def _nis_hidden(rng):
 
 
 def _ekf_hidden(rng):
-    return [_ekf_case(s, f"held-back drive #{i + 3}: accuracy against the ground truth")
-            for i, s in enumerate(GROUP_SEEDS["hidden"])]
+    cases = []
+    for i in range(4):  # drives of this student's own; fixes between wheel epochs in two of them
+        seed = int(rng.integers(10**6, 10**9))
+        offset = float(rng.uniform(0.004, 0.016)) if i % 2 else 0.0
+        words = "fixes between the wheel epochs" if offset else "fixes at wheel epochs"
+        cases.append(ekf_case(seed, f"held-back drive #{i + 3} ({words}): accuracy against the ground truth",
+                              offset))
+    return cases
+
+
+def _ekf_graded_basic(rng):
+    """The visible cell when graded: two drives of this student's own, the second with fixes
+    between the wheel epochs, as in the public cases."""
+    first, second = (int(s) for s in rng.integers(10**6, 10**9, size=2))
+    return [ekf_case(first, "held-back drive #1 (60 s, GNSS 5 Hz with outliers and a 10 s outage): output "
+                            "format, start at pose0, and the mean position and heading errors"),
+            ekf_case(second, "held-back drive #2, GNSS fixes between the wheel epochs (asynchronous)",
+                     float(rng.uniform(0.004, 0.016)))]
 
 
 def _ekf_consistency(rng):
-    seeds = GROUP_SEEDS["consistency"]
+    seeds = [int(s) for s in rng.integers(10**6, 10**9, size=8)]
     collected: dict[int, np.ndarray] = {}
 
     def per_run(seed, last):
@@ -184,5 +201,5 @@ HIDDEN = {
     'm05.unicycle_jacobian': {'hidden': _jac_hidden},
     'm05.madgwick_update': {'hidden': _mw_hidden},
     'm05.nis': {'hidden': _nis_hidden},
-    'm05.ekf_fusion': {'hidden': _ekf_hidden, 'consistency': _ekf_consistency},
+    'm05.ekf_fusion': {'hidden': _ekf_hidden, 'consistency': _ekf_consistency, GRADED_BASIC: _ekf_graded_basic},
 }

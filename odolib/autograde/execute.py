@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 from pathlib import Path
 
 from jupyter_client.manager import AsyncKernelManager
@@ -169,13 +170,17 @@ class GradingExecute(Execute):
         cases are made here, the kernel only runs the student's function on their inputs."""
         ctx, folder = self._context()
         results, outcomes = [], []
+        started = time.perf_counter()
+        kernel_time = 0.0
         for call in calls:
             ex, cases, label = cases_for(call, ctx, folder)
             exchange = self._exchange()
             request, result = exchange.request(ex, call.function, cases)
             runner = new_code_cell(RUNNER.format(request=str(request)))
             try:
+                start = time.perf_counter()
                 self.execute_cell(runner, index, store_history=False)
+                kernel_time += time.perf_counter() - start
                 outs = exchange.result(result, len(cases), call.function)
             finally:
                 self.nb.cells[index] = cell  # nbclient puts the executed (runner) cell in its place
@@ -186,8 +191,9 @@ class GradingExecute(Execute):
             outcomes.append(outs)
         points = float(cell.metadata["nbgrader"].get("points", 0) or 0)
         cell.outputs, score = cell_outputs(results, outcomes, points)
-        self.log.info("cell %d (%s): verified by the grader, %g of %g", index,
-                      cell.metadata["nbgrader"].get("grade_id"), score, points)
+        self.log.info("cell %d (%s): verified by the grader, %g of %g (%.1f s, %.1f s of them in the kernel)",
+                      index, cell.metadata["nbgrader"].get("grade_id"), score, points,
+                      time.perf_counter() - started, kernel_time)
 
     def _run_cells(self, resources) -> None:
         ran: list[int] = []  # cells that ran to the end in the current kernel's history

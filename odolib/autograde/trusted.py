@@ -11,8 +11,9 @@ consists of ``check(...)`` calls (all of the course's) like this instead:
 2. the grader generates the cases in its own process (:func:`cases_for`): the public
    ("basic") cases as the student ran them; the hidden ones from the instructor's folder
    (``course/hidden/``) with a seed derived from the course secret and the student id, so
-   they differ between students and repeat on a regrade; whole-sequence exercises get a
-   sequence generated from the secret, whose ground truth never leaves the grader;
+   they differ between students and repeat on a regrade; whole-sequence exercises get, in
+   both cells, sequences generated from the secret, whose ground truth never leaves the grader
+   (:data:`odolib.grading.hidden.GRADED_BASIC`);
 3. the inputs go to the kernel as plain data in a request file (:class:`Exchange`, in a folder
    the kernel can read but not write); the kernel's runner (:func:`odolib.grading.remote.serve`)
    calls the student's function on them and writes the outcomes as plain data -- never pickle
@@ -40,7 +41,7 @@ from traitlets.config import LoggingConfigurable
 
 from ..grading import wire
 from ..grading.core import CheckResult, ErrorInfo, Exercise, Outcome, evaluate, get_exercise
-from ..grading.hidden import Context, using
+from ..grading.hidden import GRADED_BASIC, Context, using
 from ..grading.remote import outcome_from_plain
 from .secret import SECRET_FILE, course_secret
 
@@ -136,6 +137,8 @@ def cases_for(call: CheckCall, ctx: Context, folder: Path) -> tuple[Exercise, li
     cases = []
     with using(ctx, folder):
         for group in call.groups:
+            if group == "basic" and ex.cases_group(GRADED_BASIC) is not None:
+                group = GRADED_BASIC  # whole-sequence exercises: data generated from the secret
             if group == "basic":
                 seed = call.seed
             else:

@@ -117,6 +117,13 @@ class Exercise:
     def forbidden(self) -> Forbidden:
         return resolve(self.forbidden_names, self.policy.allowed)
 
+    def cases_group(self, group: str):
+        """The generator of ``group`` (hidden groups loaded where they exist), or None."""
+        if group not in self.groups:
+            from .hidden import load_hidden
+            load_hidden(self.id.split(".", 1)[0])
+        return self.groups.get(group)
+
     def cases(self, group: str, seed: int | None) -> list[Case]:
         """The cases of ``group``, generated from ``seed`` (a fixed seed per group if None)."""
         if group not in self.groups:

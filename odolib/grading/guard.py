@@ -47,6 +47,9 @@ class ShortcutUsed(BaseException):
         self.name = name
 
 
+_CHECKER = ("odolib.grading.", "odolib.autograde.")
+
+
 @dataclass
 class Forbidden:
     """The resolved policy: module prefixes, Python code objects, compiled-function keys,
@@ -64,8 +67,9 @@ class Forbidden:
         return bool(self.modules or self.codes or self.c_keys or self.swaps)
 
     def module_of(self, name: str | None) -> str | None:
-        """The forbidden module that ``name`` (a module's ``__name__``) belongs to, if any."""
-        if not name:
+        """The forbidden module that ``name`` (a module's ``__name__``) belongs to, if any. The
+        checker's own modules never count: they run while the guard is on."""
+        if not name or name.startswith(_CHECKER):
             return None
         for prefix in self.modules:
             if name == prefix or name.startswith(prefix + "."):

@@ -4,7 +4,9 @@ The hidden case groups of the exercises are generator functions in a folder of m
 ``m00.py``, ``m01.py``, ... -- in the course repository ``course/hidden/``, next to the
 instructor's nbgrader configuration. Each module defines ``HIDDEN``, a dict from exercise id to
 ``{group: generator}``, e.g. ``{"m00.se2": {"hidden": se2_hidden}}``; a generator takes a
-``numpy.random.Generator`` and returns a list of :class:`~odolib.grading.core.Case`.
+``numpy.random.Generator`` and returns a list of :class:`~odolib.grading.core.Case`. A group
+named :data:`GRADED_BASIC` replaces the public cases of the visible test cell when the grader
+grades it.
 
 Who reads them:
 
@@ -31,10 +33,15 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["HIDDEN_ENV", "hidden_dir", "load_hidden", "missing_group_message", "Context", "context", "using"]
+__all__ = ["HIDDEN_ENV", "GRADED_BASIC", "hidden_dir", "load_hidden", "missing_group_message", "Context", "context", "using"]
 
 #: Environment variable naming the folder of hidden case modules.
 HIDDEN_ENV = "ODOLIB_HIDDEN_CASES"
+#: The group that replaces an exercise's public "basic" cases when the grader grades them: the
+#: exercises fed a whole sequence (lidar_odometry, ekf_fusion) are graded on data generated from
+#: the course secret even in their visible test cell, since the public data's ground truth is on
+#: every student's disk.
+GRADED_BASIC = "basic (graded)"
 
 _loaded: dict[tuple[str, str], bool] = {}
 _folder_override: list[Path] = []

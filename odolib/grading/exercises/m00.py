@@ -8,6 +8,10 @@ from ... import geometry as g
 from ...metrics import relative_pose_error
 from ..compare import compare_angles, compare_arrays, compare_rotations
 from ..core import Case, Exercise, Mistake, register
+from ..policy import policy
+
+#: The reference library as a whole: m00's functions need numpy (and math) only.
+REFERENCE = ["odolib"]
 
 PI = np.pi
 
@@ -49,7 +53,7 @@ register(Exercise(
         Mistake("theta was treated as degrees; the course uses radians inside code.",
                 wrong=lambda x, y, th: g.se2(x, y, np.radians(th))),
     ],
-    shortcuts=["odolib.geometry.se2", "odolib.geometry.se3"],
+    policy=policy(modules=REFERENCE, jobs=["rotations"]),
 ))
 
 
@@ -95,8 +99,7 @@ register(Exercise(
                 "SE(3) poses; take n = T.shape[0] and slice with it.",
                 detect=lambda got, exp, case: np.shape(got) != np.shape(exp)),
     ],
-    shortcuts=["odolib.geometry.invert_pose", "numpy.linalg.inv", "numpy.linalg.pinv",
-               "numpy.linalg.solve", "scipy.linalg.inv"],
+    policy=policy(modules=REFERENCE, jobs=["matrix inverse", "rotations"]),
 ))
 
 
@@ -126,8 +129,7 @@ register(Exercise(
         Mistake("roll and yaw are swapped (the arguments are roll, pitch, yaw in that order).",
                 wrong=lambda r, p, y: g.rpy_to_matrix(y, p, r)),
     ],
-    shortcuts=["odolib.geometry.rpy_to_matrix", "scipy.spatial.transform.Rotation.from_euler",
-               "scipy.spatial.transform.Rotation"],
+    policy=policy(modules=REFERENCE, jobs=["rotations"]),
 ))
 
 
@@ -194,8 +196,7 @@ register(Exercise(
                 "you read (R[1,0] and R[0,0] for yaw, R[2,1] and R[2,2] for roll).",
                 wrong=lambda R: g.matrix_to_rpy(R.T)),
     ],
-    shortcuts=["odolib.geometry.matrix_to_rpy", "scipy.spatial.transform.Rotation.as_euler",
-               "scipy.spatial.transform.Rotation"],
+    policy=policy(modules=REFERENCE, jobs=["rotations"]),
 ))
 
 
@@ -236,8 +237,7 @@ register(Exercise(
                 "signs of the w-terms off the diagonal.",
                 wrong=lambda q: g.quat_to_matrix(q).T),
     ],
-    shortcuts=["odolib.geometry.quat_to_matrix", "scipy.spatial.transform.Rotation.from_quat",
-               "scipy.spatial.transform.Rotation", "pyquaternion.Quaternion"],
+    policy=policy(modules=REFERENCE, jobs=["rotations"]),
 ))
 
 
@@ -318,6 +318,5 @@ register(Exercise(
         Mistake("the result should have one entry per pair (i, i+delta): N - delta values.",
                 detect=lambda got, exp, case: np.shape(got) != np.shape(exp)),
     ],
-    shortcuts=["odolib.metrics.relative_pose_error", "odolib.metrics.rpe", "evo.core.metrics.RPE",
-               "evo.main_rpe.rpe"],
+    policy=policy(modules=REFERENCE, jobs=["trajectory metrics"]),
 ))

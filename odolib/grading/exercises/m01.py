@@ -26,36 +26,12 @@ from ...geodesy import geodetic_to_enu
 from ...proprioceptive import imu_dead_reckoning_2d, integrate_yaw_rate, wheel_odometry
 from ..compare import compare_arrays, result_array
 from ..core import Case, Exercise, Mistake, register
+from ..policy import policy
+
+#: The reference library as a whole: m01's functions need numpy (and math) only.
+REFERENCE = ["odolib"]
 
 PI = np.pi
-
-PROPRIOCEPTIVE_SHORTCUTS = [
-    "odolib.proprioceptive.wheel_odometry",
-    "odolib.proprioceptive.integrate_yaw_rate",
-    "odolib.proprioceptive.imu_dead_reckoning_2d",
-    "odolib.proprioceptive.strapdown_integrate",
-]
-TRAPEZOID_SHORTCUTS = [
-    "scipy.integrate.cumulative_trapezoid",
-    "scipy.integrate.cumtrapz",
-    "numpy.trapezoid",
-    "numpy.trapz",
-]
-GEODESY_SHORTCUTS = [
-    "odolib.geodesy.geodetic_to_enu",
-    "odolib.geodesy.geodetic_to_ecef",
-    "odolib.geodesy.ecef_to_enu",
-    "odolib.geodesy.enu_to_ecef",
-    "odolib.geodesy.ecef_to_geodetic",
-    "odolib.geodesy.enu_to_geodetic",
-    "pymap3d.geodetic2enu",
-    "pymap3d.geodetic2ecef",
-    "pymap3d.ecef2enu",
-    "pymap3d.geodetic2ned",
-    "pymap3d.geodetic2aer",
-    "pymap3d.ecef2enuv",
-    "pymap3d.uvw2enu",
-]
 
 
 # --------------------------------------------------------------------------------------------
@@ -318,7 +294,7 @@ register(Exercise(
         Mistake("you added pose0 to a trajectory integrated from the origin: the motion must also be rotated by "
                 "the initial heading (start the integration at pose0 instead).", wrong=_wheel_pose0_added),
     ],
-    shortcuts=PROPRIOCEPTIVE_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["numerical integration"]),
     time_limit=20.0,
 ))
 
@@ -383,7 +359,7 @@ register(Exercise(
         Mistake("the whole heading history is expected (N values), not only the final angle.",
                 detect=lambda got, exp, case: np.ndim(got) == 0 and np.size(exp) > 1),
     ],
-    shortcuts=PROPRIOCEPTIVE_SHORTCUTS + TRAPEZOID_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["numerical integration"]),
     time_limit=20.0,
 ))
 
@@ -443,7 +419,7 @@ register(Exercise(
         Mistake("the trajectory starts at (0, 0, 0) instead of pose0.",
                 wrong=lambda t, a, r, pose0=(0.0, 0.0, 0.0), v0=(0.0, 0.0): imu_dead_reckoning_2d(t, a, r, v0=v0)),
     ],
-    shortcuts=PROPRIOCEPTIVE_SHORTCUTS + TRAPEZOID_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["numerical integration"]),
     time_limit=20.0,
 ))
 
@@ -524,6 +500,6 @@ register(Exercise(
         Mistake("this is north-east-down (NED); the course uses east-north-up.",
                 wrong=lambda *a: geodetic_to_enu(*a)[:, [1, 0, 2]] * np.array([1.0, 1.0, -1.0])),
     ],
-    shortcuts=GEODESY_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["geodesy"]),
     time_limit=20.0,
 ))

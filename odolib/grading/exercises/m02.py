@@ -22,6 +22,10 @@ from ... import geometry as g
 from ...alignment import align_trajectory, ransac_rigid, umeyama
 from ..compare import compare_arrays, compare_rotations, compare_scalar, compare_tuple
 from ..core import Case, Exercise, Mistake, register
+from ..policy import policy
+
+#: The reference library as a whole: m02's functions need numpy only (and your own umeyama).
+REFERENCE = ["odolib"]
 
 # --------------------------------------------------------------------------------------------
 # Data
@@ -175,10 +179,7 @@ register(Exercise(
                                                                           symmetric_scale=True)),
         Mistake("with_scale=True must estimate the scale: s = tr(D S) / σ²_src.", detect=_scale_ignored),
     ],
-    shortcuts=["odolib.alignment.umeyama", "odolib.alignment.ransac_rigid",
-               "odolib.alignment.align_trajectory", "cv2.estimateAffine3D",
-               "scipy.spatial.transform.Rotation.align_vectors", "scipy.linalg.orthogonal_procrustes",
-               "evo.core.geometry.umeyama_alignment"],
+    policy=policy(modules=REFERENCE, jobs=["rigid alignment"]),
     time_limit=20.0,
 ))
 
@@ -337,10 +338,7 @@ register(Exercise(
                 "inlier when |dstᵢ − (R srcᵢ + t)| < threshold, the distance in the units of the "
                 "points.", wrong=functools.partial(ransac_variant, squared=True)),
     ],
-    shortcuts=["odolib.alignment.ransac_rigid", "odolib.alignment.umeyama",
-               "odolib.alignment.align_trajectory", "cv2.estimateAffine3D",
-               "scipy.spatial.transform.Rotation.align_vectors", "scipy.linalg.orthogonal_procrustes",
-               "evo.core.geometry.umeyama_alignment", "sklearn.linear_model.RANSACRegressor"],
+    policy=policy(modules=REFERENCE, jobs=["rigid alignment", "robust fitting"]),
     time_limit=40.0,
 ))
 
@@ -492,11 +490,7 @@ register(Exercise(
                 "rotated; apply the rotation (and scale) of umeyama(est_xyz, gt_xyz) as well.",
                 wrong=_align_centroids),
     ],
-    shortcuts=["odolib.alignment.align_trajectory", "odolib.alignment.umeyama",
-               "odolib.alignment.ransac_rigid", "odolib.metrics.ate", "odolib.evaluation.evaluate",
-               "cv2.estimateAffine3D", "scipy.spatial.transform.Rotation.align_vectors",
-               "scipy.linalg.orthogonal_procrustes", "evo.core.geometry.umeyama_alignment",
-               "evo.core.trajectory.PosePath3D.align", "evo.main_ape.ape"],
+    policy=policy(modules=REFERENCE, jobs=["rigid alignment", "trajectory metrics"]),
     time_limit=20.0,
 ))
 

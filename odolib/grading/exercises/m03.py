@@ -37,42 +37,11 @@ from ...sampling import voxel_downsample
 from ...shapes import box_surface, outline_2d, random_pose, room_scene
 from ..compare import compare_arrays, describe, result_array
 from ..core import Case, Exercise, Mistake, register
+from ..policy import policy
 
-KISS_SHORTCUTS = [
-    "kiss_icp.kiss_icp.KissICP",
-    "kiss_icp.registration.Registration",
-    "kiss_icp.mapping.VoxelHashMap",
-    "kiss_icp.voxelization.voxel_down_sample",
-    "kiss_icp.pybind.kiss_icp_pybind._Registration",
-    "kiss_icp.pybind.kiss_icp_pybind._VoxelHashMap",
-    "kiss_icp.pybind.kiss_icp_pybind._voxel_down_sample",
-    "kiss_icp.pybind.kiss_icp_pybind._AdaptiveThreshold",
-]
-ICP_SHORTCUTS = [
-    "odolib.icp.icp_point_to_point",
-    "odolib.icp.icp_point_to_plane",
-    "odolib.icp.gicp",
-    "odolib.icp.icp_robust",
-    "odolib.icp.point_to_point_step",
-    "odolib.icp.point_to_plane_step",
-    "odolib.icp.gauss_newton_point_to_point_step",
-    "odolib.lidar_odometry.LidarOdometry",
-    "odolib.lidar_odometry.lidar_odometry",
-    "open3d.pipelines.registration.registration_icp",
-    *KISS_SHORTCUTS,
-]
-SEARCH_SHORTCUTS = [
-    "odolib.correspondences.nearest_neighbors",
-    "odolib.voxel_map.VoxelHashMap",
-    "scipy.spatial.cKDTree",
-    "scipy.spatial.KDTree",
-    "sklearn.neighbors.NearestNeighbors",
-    "sklearn.neighbors.KDTree",
-    "sklearn.neighbors.BallTree",
-    "open3d.geometry.KDTreeFlann",
-    "kiss_icp.mapping.VoxelHashMap",
-    "kiss_icp.pybind.kiss_icp_pybind._VoxelHashMap",
-]
+#: The reference modules of scan registration (odolib.geometry and odolib.alignment stay allowed).
+REFERENCE = ["odolib.icp", "odolib.correspondences", "odolib.normals", "odolib.kernels", "odolib.sampling",
+             "odolib.voxel_map", "odolib.lidar_odometry", "odolib.adaptive_threshold", "odolib.direct"]
 
 
 # ============================================================================================
@@ -201,7 +170,7 @@ register(Exercise(
                 "differences src_i - dst_j directly.",
                 detect=_nn_imprecise),
     ],
-    shortcuts=SEARCH_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["nearest neighbours"]),
     time_limit=30.0,
 ))
 
@@ -298,8 +267,7 @@ register(Exercise(
         Mistake("the points of a voxel were summed but not divided by their number.",
                 wrong=lambda p, v: _vd_variant(p, v, reduce="sum")),
     ],
-    shortcuts=["odolib.sampling.voxel_downsample", "odolib.voxel_map.VoxelHashMap",
-               "open3d.geometry.PointCloud.voxel_down_sample", *KISS_SHORTCUTS],
+    policy=policy(modules=REFERENCE, jobs=["voxel filters"]),
     time_limit=20.0,
 ))
 
@@ -525,7 +493,7 @@ register(Exercise(
         Mistake("the SVD step has no reflection fix: with coplanar points U Vᵀ can have det = -1 "
                 "(m02): use R = U diag(1, 1, det(U Vᵀ)) Vᵀ.", detect=_det_negative),
     ],
-    shortcuts=ICP_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["point cloud registration"]),
     time_limit=60.0,
 ))
 
@@ -616,8 +584,7 @@ register(Exercise(
         Mistake("the k neighbours exclude the point itself; the exercise counts the point itself among "
                 "its k nearest points.", wrong=lambda p, k=10: _en_variant(p, k, self_included=False)),
     ],
-    shortcuts=["odolib.normals.estimate_normals", "odolib.normals.neighborhood_covariances",
-               "odolib.normals.plane_covariances", "open3d.geometry.PointCloud.estimate_normals"],
+    policy=policy(modules=REFERENCE, jobs=["normals"]),
     time_limit=30.0,
 ))
 
@@ -693,7 +660,7 @@ register(Exercise(
         Mistake("T_init is ignored: the first association must use src moved by T_init.",
                 wrong=_p2l_with(T_init=None)),
     ],
-    shortcuts=ICP_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["point cloud registration"]),
     time_limit=60.0,
 ))
 
@@ -761,8 +728,7 @@ register(Exercise(
         Mistake("Tukey: the outer square is missing: w = (1 - (r/k)²)² inside |r| <= k.",
                 wrong=_kw_slip("tukey", lambda r, u, k: np.where(u <= 1, 1.0 - u**2, 0.0))),
     ],
-    shortcuts=["odolib.kernels.kernel_weight", "odolib.kernels.kernel_loss", "odolib.direct.huber_weights",
-               "odolib.direct.t_distribution_weights"],
+    policy=policy(modules=REFERENCE, functions=["statsmodels.robust"]),
     time_limit=20.0,
 ))
 
@@ -771,9 +737,10 @@ register(Exercise(
 # lidar_odometry: graded on its drift against KISS-ICP's on the same scans
 # ============================================================================================
 
-#: The scans of each case group: (sequence, first scan, end scan) of the simulator; "hidden" is
-#: held back (a corner of the loop), "basic" is a straight stretch over the hill.
-LIDAR_SEGMENTS = {"basic": ("campus-drive", 100, 160), "hidden": ("campus-drive", 180, 240)}
+#: The public scans of the visible test: (sequence, first scan, end scan) of the simulator, a
+#: straight stretch over the hill. The hidden test drives through a town generated from the
+#: course secret (odolib.sim.drives.lidar_drive; course/hidden/m03.py).
+LIDAR_SEGMENTS = {"basic": ("campus-drive", 100, 160)}
 #: Segment lengths [m] of the KITTI-style drift on these ~50 m sub-sequences, first frames every 5.
 DRIFT_LENGTHS = (10.0, 20.0, 30.0, 40.0)
 DRIFT_STEP = 5
@@ -812,7 +779,7 @@ def _segment(group: str):
 
 def lidar_segment(group: str = "basic") -> tuple[list, np.ndarray]:
     """The scans (a list of (M,3) float arrays in the LiDAR frame [m]) and the ground-truth poses
-    T_0_k (N,4,4) of a graded sub-sequence (``group``: "basic" or "hidden")."""
+    T_0_k (N,4,4) of the public graded sub-sequence (``group``: "basic")."""
     if group not in LIDAR_SEGMENTS:
         raise ValueError(f"group: expected one of {sorted(LIDAR_SEGMENTS)}, got {group!r}")
     scans, gt = _segment(group)
@@ -842,8 +809,8 @@ def _kiss_cache_file(group: str):
 
 @functools.lru_cache(maxsize=2)
 def kiss_icp_drift(group: str) -> float:
-    """KISS-ICP's drift [%] on the sub-sequence of ``group`` (cached in memory and, where the
-    data folder is writable, next to the sequence)."""
+    """KISS-ICP's drift [%] on the public sub-sequence of ``group`` (cached in memory and, where
+    the data folder is writable, next to the sequence)."""
     import json
     path = _kiss_cache_file(group)
     if path is not None and path.is_file():
@@ -864,15 +831,40 @@ def kiss_icp_drift(group: str) -> float:
     return drift
 
 
+def held_back_drive(seed: int, cache_dir) -> tuple[list, np.ndarray, float, str]:
+    """A drive of :func:`odolib.sim.drives.lidar_drive` with KISS-ICP's drift on it, cached in
+    ``cache_dir`` (the grader's own folder): (scans, T_0_k (N,4,4), KISS-ICP drift [%], words)."""
+    import json
+    from pathlib import Path
+
+    from ...sim.drives import DRIVE_VERSION, lidar_drive
+    folder = Path(cache_dir)
+    path = folder / f"m03-drive-{int(seed)}-v{DRIVE_VERSION}.npz"
+    if path.is_file():
+        with np.load(path, allow_pickle=False) as data:
+            points, counts = data["points"], data["counts"]
+            meta = json.loads(str(data["meta"]))
+            scans = [p.astype(np.float64) for p in np.split(points, np.cumsum(counts)[:-1])]
+            return scans, data["poses"].copy(), float(meta["kiss_drift"]), meta["description"]
+    drive = lidar_drive(int(seed), workers=2)
+    kiss = segment_drift(drive.poses, kiss_icp_poses(drive.scans))
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / f".{path.name}.{np.random.default_rng().integers(1 << 30)}.tmp.npz"
+    np.savez(tmp, points=np.concatenate(drive.scans).astype(np.float32),
+             counts=np.array([len(s) for s in drive.scans]), poses=drive.poses,
+             meta=json.dumps({"kiss_drift": kiss, "description": drive.description}))
+    tmp.replace(path)
+    return held_back_drive(seed, cache_dir)
+
+
 def warm_cache() -> None:
-    """Compute and store KISS-ICP's drift on both graded segments (``odolib.autograde.warm``)."""
+    """Compute and store KISS-ICP's drift on the public graded segment (``odolib.autograde.warm``)."""
     for group in LIDAR_SEGMENTS:
         kiss_icp_drift(group)
 
 
-def _lo_verify(group: str):
+def _lo_verify(gt: np.ndarray, kiss: float):
     def verify(got):
-        scans, gt = _segment(group)
         n = len(gt)
         arr, problem = result_array(got)
         if problem:
@@ -894,7 +886,6 @@ def _lo_verify(group: str):
         if ortho > 1e-5 or np.any(np.linalg.det(R) < 0):
             return f"the rotation blocks are not rotations (max |RᵀR − I| = {ortho:.2g} or det < 0)"
         mine = segment_drift(gt, arr)
-        kiss = kiss_icp_drift(group)
         limit = DRIFT_RATIO * kiss + DRIFT_SLACK
         print(f"  lidar_odometry on {n} scans: drift {mine:.3f} % (KISS-ICP {kiss:.3f} %, limit {limit:.3f} %)")
         if mine <= limit:
@@ -915,15 +906,16 @@ def _lo_verify(group: str):
     return verify
 
 
-def _lo_case(group: str, description: str) -> Case:
-    scans, _ = _segment(group)
-    return Case(description, (Scans(scans),), verify=_lo_verify(group))
+def lidar_case(description: str, scans, gt: np.ndarray, kiss: float) -> Case:
+    """The case of ``lidar_odometry`` on ``scans`` (ground truth and KISS-ICP's drift stay here)."""
+    return Case(description, (Scans(scans),), verify=_lo_verify(np.asarray(gt), kiss))
 
 
 def _lo_basic(rng):
     name, first, end = LIDAR_SEGMENTS["basic"]
-    return [_lo_case("basic", f"{end - first} scans of {name} (scans {first}-{end - 1}): a straight "
-                              f"street over the hill at up to 40 km/h")]
+    scans, gt = _segment("basic")
+    return [lidar_case(f"{end - first} scans of {name} (scans {first}-{end - 1}): a straight street over "
+                       f"the hill at up to 40 km/h", list(scans), gt, kiss_icp_drift("basic"))]
 
 
 def _lo_reference(scans):
@@ -936,8 +928,6 @@ register(Exercise(
     signature="lidar_odometry(scans, ...) -> (N,4,4) poses T_0_k",
     groups={"basic": _lo_basic},
     mistakes=[],
-    shortcuts=ICP_SHORTCUTS + ["odolib.correspondences.nearest_neighbors", "odolib.voxel_map.VoxelHashMap",
-                               "odolib.sampling.voxel_downsample", "odolib.kernels.kernel_weight",
-                               "odolib.adaptive_threshold.AdaptiveThreshold"],
+    policy=policy(modules=REFERENCE, jobs=["point cloud registration", "voxel filters"]),
     time_limit=120.0,
 ))

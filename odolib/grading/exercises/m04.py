@@ -24,7 +24,12 @@ from ...alignment import umeyama
 from ...geometry import invert_pose, rot_x, rot_y, rot_z, rotation_angle, se3, so3_exp
 from ..compare import compare_arrays
 from ..core import Case, Exercise, Mistake, register
+from ..policy import policy
 from .m02 import ransac_variant
+
+#: The reference modules of visual odometry (odolib.geometry stays allowed).
+REFERENCE = ["odolib.camera", "odolib.features", "odolib.visual_odometry", "odolib.epipolar", "odolib.direct",
+             "odolib.sim.render", "odolib.fusion_inputs"]
 
 KINECT = np.array([[525.0, 0.0, 319.5], [0.0, 525.0, 239.5], [0.0, 0.0, 1.0]])
 NONSQUARE = np.array([[480.0, 0.0, 322.0], [0.0, 540.0, 236.0], [0.0, 0.0, 1.0]])
@@ -97,8 +102,7 @@ register(Exercise(
                 "points as rows.", wrong=lambda K, P: (lambda q: q[:, :2] / q[:, 2:])(
                     np.asarray(P, float) @ np.asarray(K))),
     ],
-    shortcuts=["odolib.camera.project_points", "odolib.camera.PinholeCamera.project",
-               "odolib.camera.distort_points", "cv2.projectPoints"],
+    policy=policy(modules=REFERENCE, jobs=["camera models"]),
 ))
 
 
@@ -156,9 +160,7 @@ register(Exercise(
         Mistake("you multiplied by K; back-projection undoes the projection, so it needs K⁻¹ "
                 "(x = (u - cx) / fx ...).", wrong=_bp_times_K),
     ],
-    shortcuts=["odolib.camera.backproject", "odolib.camera.PinholeCamera.backproject",
-               "odolib.camera.undistort_points", "odolib.visual_odometry.depth_at",
-               "cv2.undistortPoints", "cv2.rgbd.depthTo3d", "cv2.reprojectImageTo3D"],
+    policy=policy(modules=REFERENCE, jobs=["camera models"]),
 ))
 
 
@@ -332,9 +334,7 @@ register(Exercise(
                 wrong=lambda d1, d2, ratio=0.8, cross_check=True:
                 features.match_descriptors(d1, d2, ratio, cross_check)[:, ::-1]),
     ],
-    shortcuts=["odolib.features.match_descriptors", "odolib.features.descriptor_distances",
-               "cv2.BFMatcher", "cv2.BFMatcher_create", "cv2.FlannBasedMatcher",
-               "cv2.DescriptorMatcher_create", "cv2.batchDistance"],
+    policy=policy(modules=REFERENCE, jobs=["descriptor matching"]),
 ))
 
 
@@ -472,9 +472,8 @@ register(Exercise(
         Mistake(NO_REFIT, wrong=functools.partial(_rgbd_variant, refit=False)),
         Mistake(NO_REFIT, detect=_like_no_refit),
     ],
-    shortcuts=["odolib.visual_odometry.rgbd_motion", "odolib.alignment.ransac_rigid",
-               "odolib.visual_odometry.FeatureVO", "cv2.estimateAffine3D",
-               "cv2.estimateTranslation3D", "sklearn.linear_model.RANSACRegressor"],
+    policy=policy(modules=REFERENCE + ["odolib.alignment", "odolib.icp"], jobs=["robust fitting", "pose solvers"],
+                  allowed=["odolib.alignment.umeyama"]),
     time_limit=60.0,
 ))
 
@@ -654,9 +653,7 @@ register(Exercise(
         Mistake(RANK2_ONLY, wrong=functools.partial(_ee_linear, rank2=True)),
         Mistake(RANK2_ONLY, detect=_is_rank2_unequal),
     ],
-    shortcuts=["odolib.epipolar.essential_eight_point", "odolib.epipolar.essential_ransac",
-               "odolib.epipolar.essential_from_pose", "cv2.findEssentialMat",
-               "cv2.findFundamentalMat", "cv2.recoverPose"],
+    policy=policy(modules=REFERENCE, jobs=["epipolar geometry"]),
 ))
 
 
@@ -803,11 +800,7 @@ register(Exercise(
                 "for round-off: a pixel mapped onto itself may land at W-1 + 1e-14) and z > 0.",
                 detect=_pr_too_few),
     ],
-    shortcuts=["odolib.direct.photometric_residuals", "odolib.direct.direct_align",
-               "odolib.direct._bilinear", "odolib.direct._warp_sample", "cv2.remap",
-               "cv2.getRectSubPix", "scipy.ndimage.map_coordinates",
-               "scipy.interpolate.RegularGridInterpolator", "scipy.interpolate.interpn",
-               "scipy.interpolate.RectBivariateSpline"],
+    policy=policy(modules=REFERENCE, jobs=["image interpolation"]),
     time_limit=30.0,
 ))
 
@@ -898,10 +891,6 @@ register(Exercise(
                 wrong=lambda I_ref, D_ref, I_cur, K, T_init=None, levels=3:
                 invert_pose(direct.direct_align(I_ref, D_ref, I_cur, K, T_init, levels))),
     ],
-    shortcuts=["odolib.direct.direct_align", "odolib.direct.photometric_residuals",
-               "odolib.direct._Level", "odolib.direct._warp_sample",
-               "odolib.visual_odometry.DirectVO", "odolib.visual_odometry.rgbd_motion",
-               "odolib.visual_odometry.pnp_ransac", "cv2.findTransformECC", "cv2.solvePnP",
-               "cv2.solvePnPRansac", "cv2.solvePnPRefineLM", "cv2.estimateAffine3D"],
+    policy=policy(modules=REFERENCE, jobs=["image interpolation", "image alignment", "pose solvers"]),
     time_limit=120.0,
 ))

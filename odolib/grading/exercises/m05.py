@@ -25,35 +25,14 @@ from ...fusion_runs import simulate_drive
 from ...geometry import quat_multiply, wrap_angle
 from ..compare import compare_arrays, compare_scalar, compare_tuple, describe, result_array
 from ..core import Case, Exercise, Mistake, register
+from ..policy import policy
+
+#: The reference modules of parts A-F (part G, ekf_fusion, may use them; odolib.geometry and
+#: odolib.geodesy stay allowed).
+REFERENCE = ["odolib.filters", "odolib.motion_models", "odolib.madgwick", "odolib.consistency", "odolib.fusion",
+             "odolib.fusion_inputs", "odolib.proprioceptive"]
 
 PI = np.pi
-
-KF_SHORTCUTS = [
-    "odolib.filters.kf_predict", "odolib.filters.kf_update", "odolib.filters.ekf_update",
-    "odolib.filters.ekf_predict", "odolib.filters.update_core", "odolib.filters.joseph_update",
-    "filterpy.kalman.predict", "filterpy.kalman.update", "filterpy.kalman.KalmanFilter",
-    "filterpy.kalman.ExtendedKalmanFilter", "filterpy.kalman.kalman_filter.predict",
-    "filterpy.kalman.kalman_filter.update",
-]
-MOTION_SHORTCUTS = [
-    "odolib.motion_models.unicycle_model", "odolib.motion_models.unicycle_jacobian",
-    "odolib.proprioceptive.wheel_odometry", "odolib.filters.numerical_jacobian",
-    "odolib.filters.check_jacobian",
-]
-MADGWICK_SHORTCUTS = [
-    "odolib.madgwick.madgwick_update", "odolib.madgwick.madgwick_update_marg",
-    "odolib.madgwick.madgwick_filter", "ahrs.filters.Madgwick", "ahrs.filters.madgwick.Madgwick",
-    "ahrs.filters.Mahony", "ahrs.filters.EKF",
-]
-NIS_SHORTCUTS = [
-    "odolib.consistency.nis", "odolib.consistency.nees", "odolib.consistency.gate",
-    "scipy.spatial.distance.mahalanobis",
-]
-FUSION_SHORTCUTS = [
-    "odolib.fusion.ekf_fusion", "odolib.fusion.run_filter", "odolib.fusion.PlanarEKF",
-    "filterpy.kalman.KalmanFilter", "filterpy.kalman.ExtendedKalmanFilter",
-    "filterpy.kalman.UnscentedKalmanFilter",
-]
 
 
 def _compare_xp(got, exp, atol: float = 1e-9, rtol: float = 1e-7) -> str | None:
@@ -110,7 +89,7 @@ register(Exercise(
         Mistake("the state was not propagated: x⁻ = F x.",
                 wrong=lambda x, P, F, Q: (_np(x), _np(F) @ _np(P) @ _np(F).T + _np(Q))),
     ],
-    shortcuts=KF_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["Kalman filters"]),
     time_limit=10.0,
 ))
 
@@ -224,7 +203,7 @@ register(Exercise(
         Mistake("P⁺ is not exactly symmetric: rounding in the matrix products leaves tiny asymmetries that grow "
                 "over thousands of steps; return ½(P + Pᵀ).", detect=_asymmetric),
     ],
-    shortcuts=KF_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["Kalman filters"]),
     time_limit=10.0,
 ))
 
@@ -310,7 +289,7 @@ register(Exercise(
                 "line below a threshold (e.g. |ω| < 1e-6 rad/s) or use the chord form v Δt sinc(ωΔt/2).",
                 wrong=lambda x, u, dt: _uni_arc(x, u, dt)),
     ],
-    shortcuts=MOTION_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["automatic differentiation"]),
     time_limit=10.0,
 ))
 
@@ -411,7 +390,7 @@ register(Exercise(
         Mistake("terms like v/ω² (sin θ⁺ − sin θ) lose all their digits for tiny ω; below a threshold use the "
                 "ω → 0 limits, or the chord form with the Taylor series of sinc'.", wrong=_jac_arc),
     ],
-    shortcuts=MOTION_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["automatic differentiation"]),
     time_limit=10.0,
 ))
 
@@ -492,7 +471,7 @@ register(Exercise(
         Mistake("the rate must be integrated over the step: q + q̇ Δt (you added q̇ without Δt).",
                 wrong=lambda q, g, a, dt, beta=madgwick.BETA_IMU: _mw_variant(q, g, a, dt, beta, use_dt=False)),
     ],
-    shortcuts=MADGWICK_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["orientation filters", "rotations"]),
     time_limit=10.0,
 ))
 
@@ -541,7 +520,7 @@ register(Exercise(
         Mistake("only the diagonal of S was used (Σ yᵢ²/Sᵢᵢ); correlated innovations need the full S⁻¹.",
                 wrong=lambda y, S: _nis_variant(y, S, diag_only=True)),
     ],
-    shortcuts=NIS_SHORTCUTS,
+    policy=policy(modules=REFERENCE, jobs=["Mahalanobis distance"]),
     time_limit=10.0,
 ))
 
@@ -554,9 +533,9 @@ register(Exercise(
 
 FUSION_DEFAULTS = {"sigma_v": 0.2, "sigma_omega": 0.01, "gate_probability": 0.999}
 FUSION_P0 = np.diag([0.5**2, 0.5**2, np.radians(2.0)**2])
-GROUP_SEEDS = {"basic": (51001, 51002), "hidden": (52001, 52002, 52003, 52004),
-               "consistency": tuple(range(53001, 53009))}
-GNSS_OFFSET = {51002: 0.01, 52002: 0.007, 52004: 0.013}   # fixes between wheel epochs
+#: The public drives of the visible test: (seed, GNSS clock offset [s]); an offset puts the fixes
+#: between wheel epochs. The hidden drives are drawn per student (course/hidden/m05.py).
+BASIC_DRIVES = ((51001, 0.0), (51002, 0.01))
 
 
 def _reference_fusion(sequence, pose0, sigma_v: float = 0.2, sigma_omega: float = 0.01,
@@ -570,9 +549,9 @@ def _reference_fusion(sequence, pose0, sigma_v: float = 0.2, sigma_omega: float 
     return res.t, res.x, res.P
 
 
-@functools.lru_cache(maxsize=None)
-def _drive(seed: int):
-    return simulate_drive(seed, gnss_offset=GNSS_OFFSET.get(seed, 0.0))
+@functools.lru_cache(maxsize=64)
+def _drive(seed: int, offset: float = 0.0):
+    return simulate_drive(seed, gnss_offset=offset)
 
 
 def _errors(run, result):
@@ -583,9 +562,9 @@ def _errors(run, result):
     return np.linalg.norm(err[:, :2], axis=1), np.abs(err[:, 2]), err
 
 
-@functools.lru_cache(maxsize=None)
-def _reference_stats(seed: int):
-    run = _drive(seed)
+@functools.lru_cache(maxsize=64)
+def _reference_stats(seed: int, offset: float = 0.0):
+    run = _drive(seed, offset)
     res = _reference_fusion(run.without_ground_truth(), run.pose0(), **FUSION_DEFAULTS)
     pos, head, err = _errors(run, res)
     ne = consistency.nees_series(err, res[2])
@@ -623,16 +602,16 @@ def _format_problem(got, run) -> str | None:
     return None
 
 
-def _accuracy_verify(seed: int, extra: str = ""):
+def _accuracy_verify(seed: int, offset: float = 0.0, extra: str = ""):
     def verify(got):
-        run = _drive(seed)
+        run = _drive(seed, offset)
         problem = _format_problem(got, run)
         if problem:
             return problem
         t, X, P = (np.asarray(v, dtype=float) for v in got)
         if np.abs(X[0] - run.pose0()).max() > 1e-6:
             return f"X[0] must be pose0 = {np.round(run.pose0(), 4)}, got {np.round(X[0], 4)}"
-        ref = _reference_stats(seed)
+        ref = _reference_stats(seed, offset)
         pos, head, err = _errors(run, (t, X, P))
         bound_pos = 1.5 * ref["pos"] + 0.1
         bound_head = 1.5 * ref["head"] + np.radians(0.3)
@@ -650,17 +629,19 @@ def _accuracy_verify(seed: int, extra: str = ""):
     return verify
 
 
-def _ekf_case(seed: int, description: str) -> Case:
-    run = _drive(seed)
+def ekf_case(seed: int, description: str, offset: float = 0.0) -> Case:
+    """The case of ``ekf_fusion`` on the drive of ``seed`` (ground truth stays with the checker)."""
+    run = _drive(seed, offset)
     return Case(description, (run.without_ground_truth(), run.pose0()), dict(FUSION_DEFAULTS),
-                verify=_accuracy_verify(seed))
+                verify=_accuracy_verify(seed, offset))
 
 
 def _ekf_basic(rng):
     return [
-        _ekf_case(51001, "held-back drive #1 (60 s, GNSS 5 Hz with outliers and a 10 s outage): output "
+        ekf_case(BASIC_DRIVES[0][0], "held-back drive #1 (60 s, GNSS 5 Hz with outliers and a 10 s outage): output "
                          "format, start at pose0, and the mean position and heading errors"),
-        _ekf_case(51002, "held-back drive #2, GNSS fixes 10 ms after the wheel epochs (asynchronous)"),
+        ekf_case(BASIC_DRIVES[1][0], "held-back drive #2, GNSS fixes 10 ms after the wheel epochs (asynchronous)",
+                 BASIC_DRIVES[1][1]),
     ]
 
 
@@ -693,6 +674,6 @@ register(Exercise(
                 wrong=lambda seq, pose0, sigma_v=0.2, sigma_omega=0.01, gate_probability=0.999, P0=None:
                 _reference_fusion(seq, pose0, 0.0, 0.0, gate_probability, P0)),
     ],
-    shortcuts=FUSION_SHORTCUTS,
+    policy=policy(modules=["odolib.fusion", "odolib.fusion_inputs"], jobs=["Kalman filters"]),
     time_limit=60.0,
 ))
