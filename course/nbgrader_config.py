@@ -26,10 +26,14 @@ c.Exchange.root = os.environ.get("NBGRADER_EXCHANGE", os.path.join(HERE, "exchan
 # For Moodle/Canvas/Blackboard names, adapt this regular expression (see course/README.md).
 c.ZipCollectApp.collector_plugin = "nbgrader.plugins.zipcollect.FileNameCollectorPlugin"
 c.FileNameCollectorPlugin.named_regexp = os.environ.get(
-    "ODOLIB_ZIP_REGEXP", r".*[/\\](?P<student_id>[^_/\\]+)_(?P<file_id>m\d\d_\w+\.ipynb)$")
+    "ODOLIB_ZIP_REGEXP", r".*[/\\](?P<student_id>[A-Za-z0-9][A-Za-z0-9.@-]*)_(?P<file_id>m\d\d_\w+\.ipynb)$")
 
 # Students of the class. Add yours here or with `nbgrader db student add`.
-c.CourseDirectory.ignore = [".ipynb_checkpoints", "*.pyc", "__pycache__", "feedback"]
+c.CourseDirectory.ignore = [".ipynb_checkpoints", "*.pyc", "__pycache__", "feedback",
+                            # files a browser would run as script: the formgrader serves every file of an
+                            # autograded submission from your Jupyter origin, so they are never copied there
+                            "*.html", "*.htm", "*.xhtml", "*.shtml", "*.svg", "*.svgz", "*.xml", "*.xsl", "*.js",
+                            "*.mjs", "*.css", "*.swf", "*.pdf"]
 
 # Generated stub of every solution region (keeps the typed signature and docstring above it).
 c.ClearSolutions.code_stub = {"python": "# YOUR CODE HERE\nraise NotImplementedError()"}
@@ -47,8 +51,19 @@ c.GenerateFeedback.preprocessors = [
     "odolib.autograde.redact.RedactHiddenTests",  # hidden tests a submission printed while graded
     "nbgrader.preprocessors.ClearHiddenTests",
     "odolib.autograde.feedback.StripTracebacks",
+    "odolib.autograde.sanitize.SanitizeSubmission",
     "nbconvert.preprocessors.CSSHTMLHeaderPreprocessor",
 ]
+
+# ---- Submissions are shown only as sanitised HTML (odolib/autograde/sanitize.py; course/README.md, section 7) ----
+# A student's markdown and outputs could otherwise run script in the formgrader (on your
+# authenticated Jupyter origin) and in the feedback. The autograded notebook itself is stored
+# sanitised (the formgrader renders that file), every HTML export of this configuration sanitises
+# again, and the feedback HTML carries a Content-Security-Policy that lets only its template's
+# own scripts (MathJax) run.
+c.HTMLExporter.sanitize_html = True
+c.HTMLExporter.preprocessors = ["odolib.autograde.sanitize.SanitizeSubmission"]
+c.GenerateFeedback.exporter_class = "odolib.autograde.sanitize.FeedbackExporter"
 
 # ---- Safe grading (odolib/autograde; see "Safe and parallel grading" in course/README.md) ----
 # Every submission's kernel runs in the grading sandbox (bubblewrap namespaces, a separate
@@ -58,6 +73,7 @@ c.GenerateFeedback.preprocessors = [
 # notebook; output is capped per cell. Limits: ODOLIB_GRADING_MEMORY (default 4G),
 # ODOLIB_GRADING_CPU (1200 s), ... (odolib/autograde/sandbox.py, class Limits).
 c.Autograde.sanitize_preprocessors = [
+    "odolib.autograde.testcells.RepairCellIds",       # a cell id that breaks the schema no longer stops grading
     "nbgrader.preprocessors.ClearOutput",
     "nbgrader.preprocessors.DeduplicateIds",
     "nbgrader.preprocessors.OverwriteKernelspec",
@@ -74,6 +90,7 @@ c.Autograde.autograde_preprocessors = [
     "odolib.autograde.testcells.ScoreMissingTests",   # deleted/stripped test cells: 0 points and a note
     "nbgrader.preprocessors.AssignLatePenalties",
     "nbgrader.preprocessors.CheckCellMetadata",
+    "odolib.autograde.sanitize.SanitizeSubmission",  # the file the formgrader renders: sanitised
 ]
 c.GradingExecute.max_restarts = int(os.environ.get("ODOLIB_MAX_RESTARTS", "3"))
 

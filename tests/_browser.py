@@ -74,11 +74,16 @@ def _loopback(url: str) -> bool:
 class Browser:
     context: object                              # playwright BrowserContext
     blocked: list[str] = field(default_factory=list)   # requests refused: not to loopback
+    mirrored: list[str] = field(default_factory=list)  # requests answered from a local mirror
 
 
 @contextmanager
-def chromium():
-    """A fresh headless Chromium (its own profile directory) with off-loopback requests refused."""
+def chromium(mirrors: dict[str, Path] | None = None):
+    """A fresh headless Chromium (its own profile directory) with off-loopback requests refused.
+
+    mirrors: URL prefix -> local folder; requests under a prefix are answered from the folder
+    (a stand-in for a CDN the page loads from, e.g. Debian's MathJax for cdnjs' copy) and
+    recorded in ``Browser.mirrored``; a missing file gets a 404."""
     executable = require_browser()
     from playwright.sync_api import sync_playwright
 
@@ -91,7 +96,20 @@ def chromium():
         browser = Browser(context)
 
         def guard(route):
-            if _loopback(route.request.url):
+            url = route.request.url
+            for prefix, folder in (mirrors or {}).items():
+                if url.startswith(prefix):
+                    path = Path(folder) / urlsplit(url[len(prefix):]).path.lstrip("/")
+                    browser.mirrored.append(url)
+                    if path.is_file():
+                        kind = {".js": "application/javascript", ".css": "text/css", ".woff": "font/woff",
+                                ".otf": "font/otf", ".eot": "application/vnd.ms-fontobject"}.get(path.suffix, "")
+                        route.fulfill(status=200, body=path.read_bytes(), content_type=kind or None,
+                                      headers={"Access-Control-Allow-Origin": "*"})
+                    else:
+                        route.fulfill(status=404, body=b"")
+                    return
+            if _loopback(url):
                 route.continue_()
             else:
                 browser.blocked.append(route.request.url)

@@ -377,7 +377,8 @@ def kernel_environment(cwd: Path, limits: Limits, extra: dict[str, str] | None =
         "USER": "student", "LOGNAME": "student",
         "LANG": os.environ.get("LANG", "C.UTF-8"),
         "TMPDIR": "/tmp",
-        "MPLBACKEND": "Agg",
+        # the inline backend: a submission's plots become images of the autograded notebook (shown to you)
+        "MPLBACKEND": "module://matplotlib_inline.backend_inline",
         "MPLCONFIGDIR": MPL_DIR,
         "IPYTHONDIR": f"{KERNEL_HOME}/.ipython",
         "JUPYTER_CONFIG_DIR": f"{KERNEL_HOME}/.jupyter",

@@ -6,6 +6,9 @@ metadata or renames its ``grade_id`` escapes that: with nbgrader 0.9.6 a missing
 left without a score ("needs manual grade", easily overlooked), and a ``grade_id`` the
 gradebook does not know made the whole notebook fail to grade. Two preprocessors close this:
 
+``RepairCellIds`` (first in ``Autograde.sanitize_preprocessors``) gives a fresh id to a cell
+    whose id breaks the notebook schema, which would otherwise stop the whole notebook from
+    being graded.
 ``RepairMetadata`` (in ``Autograde.sanitize_preprocessors``, before ``OverwriteCells``)
     removes nbgrader metadata that names no cell of the gradebook (an invented or renamed
     ``grade_id``, or a graded cell without one), so that the notebook can be graded at all.
@@ -23,11 +26,14 @@ here.
 
 from __future__ import annotations
 
+import re
+import uuid
+
 from nbformat.v4 import new_markdown_cell
 from nbgrader.api import Gradebook, MissingEntry
 from nbgrader.preprocessors import NbGraderPreprocessor
 
-__all__ = ["RepairMetadata", "ScoreMissingTests", "NOTE_MARK"]
+__all__ = ["RepairCellIds", "RepairMetadata", "ScoreMissingTests", "NOTE_MARK"]
 
 #: marks the note cell this module adds (so that it is added once, and tests can find it)
 NOTE_MARK = "odolib-missing-tests"
@@ -39,6 +45,33 @@ def _nbgrader(cell) -> dict:
 
 def _graded_kind(meta: dict) -> bool:
     return any(meta.get(flag) for flag in ("grade", "solution", "locked", "task"))
+
+
+_CELL_ID = re.compile(r"[a-zA-Z0-9_-]{1,64}\Z")
+
+
+class RepairCellIds(NbGraderPreprocessor):
+    """Give a new id to every cell whose id is not a valid, unique nbformat cell id.
+
+    nbgrader validates the notebook after each preprocessor, so one cell id that breaks the
+    schema (an id edited outside JupyterLab, or one carrying markup) made the whole submission
+    fail to grade. It runs first among ``Autograde.sanitize_preprocessors``."""
+
+    def preprocess(self, nb, resources):
+        seen: set[str] = set()
+        repaired = 0
+        for index, cell in enumerate(nb.cells):
+            cell_id = cell.get("id")
+            if cell_id is None:
+                continue
+            if not isinstance(cell_id, str) or not _CELL_ID.match(cell_id) or cell_id in seen:
+                cell["id"] = f"repaired-{index}-{uuid.uuid4().hex[:8]}"
+                repaired += 1
+            seen.add(cell["id"])
+        if repaired:
+            self.log.warning("%s: gave %d cell(s) a new id (not a valid or unique cell id)",
+                             resources.get("nbgrader", {}).get("student"), repaired)
+        return nb, resources
 
 
 class RepairMetadata(NbGraderPreprocessor):
