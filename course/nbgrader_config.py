@@ -93,6 +93,10 @@ c.Autograde.autograde_preprocessors = [
     "odolib.autograde.sanitize.SanitizeSubmission",  # the file the formgrader renders: sanitised
 ]
 c.GradingExecute.max_restarts = int(os.environ.get("ODOLIB_MAX_RESTARTS", "3"))
+# The simulator's data the graded notebooks read: this course's cache (the one `make data` fills),
+# found from this file whatever the shell exports, mounted read-only into every kernel; a sequence a
+# notebook loads that the cache lacks is generated there once, before grading, not in each kernel.
+c.GradingExecute.data_dir = os.path.join(os.path.dirname(HERE), ".odolib-data")
 
 # ---- Test cells verified by the grader (odolib/autograde/trusted.py; course/README.md, section 7) ----
 # Every test cell of check() calls is judged in the grader's own process: the hidden cases come

@@ -41,7 +41,12 @@ class Course:
     root: Path
 
     def run(self, *args: str, check: bool = True, timeout: int = 900) -> subprocess.CompletedProcess:
-        proc = subprocess.run([NBGRADER, *args], cwd=self.root, env=tool_env(), text=True,
+        """``nbgrader ARGS`` in the course folder as the instructor guide says to run it: with the
+        course's environment on PATH and nothing else set -- in particular no ``ODOLIB_DATA``: the
+        course's configuration finds the data cache itself."""
+        env = tool_env()
+        env.pop("ODOLIB_DATA", None)
+        proc = subprocess.run([NBGRADER, *args], cwd=self.root, env=env, text=True,
                               capture_output=True, timeout=timeout)
         if check and proc.returncode != 0:
             raise AssertionError(f"nbgrader {' '.join(args)} failed ({proc.returncode}):\n"

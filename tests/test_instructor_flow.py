@@ -19,7 +19,9 @@ MODULE = "m00_foundations"
 
 
 def _run(cwd, *args):
-    proc = subprocess.run([NBGRADER, *args], cwd=cwd, env=tool_env(), capture_output=True, text=True, timeout=600)
+    env = tool_env()
+    env.pop("ODOLIB_DATA", None)  # as the guide says: the course's environment on PATH, nothing else
+    proc = subprocess.run([NBGRADER, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, f"nbgrader {' '.join(args)}: {proc.stderr[-3000:]}"
     return proc.stdout + proc.stderr
 

@@ -31,6 +31,7 @@ test cell by the presence of an error output).
 from __future__ import annotations
 
 import os
+import re
 import signal
 import time
 from pathlib import Path
@@ -41,7 +42,7 @@ from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from nbclient.client import NotebookClient
 from nbformat.v4 import new_code_cell, new_output
 from nbgrader.preprocessors import Execute
-from traitlets import Bool, Dict, Integer
+from traitlets import Bool, Dict, Integer, Unicode
 
 from ..grading.core import evaluate
 from .kernel import SandboxKernelManager, SandboxUnavailable
@@ -90,6 +91,11 @@ class GradingExecute(Execute):
     allow_unsandboxed = Bool(False, help="Grade without the sandbox where it is unavailable (also: "
                                          "ODOLIB_UNSANDBOXED=1)").tag(config=True)
     max_restarts = Integer(3, help="Kernel restarts per notebook after a dead or hung kernel").tag(config=True)
+    data_dir = Unicode("", help="The simulator's data cache the kernels read (read-only): set by the course's "
+                               "configuration, whatever the shell exports; empty: $ODOLIB_DATA or odolib's "
+                               "default cache").tag(config=True)
+    prepare_data = Bool(True, help="Generate the sequences a notebook loads (load_sequence(\"name\")) into the "
+                                   "data cache before grading it (once), not in each kernel").tag(config=True)
     max_output_bytes = Integer(1_000_000, help="Stream/display output kept per cell").tag(config=True)
     error_on_timeout = Dict(default_value={
         "ename": "CellTimeoutError",
@@ -117,7 +123,26 @@ class GradingExecute(Execute):
 
     # ---------------------------------------------------------------------------- execution
 
+    def _prepare_data(self, nb) -> None:
+        """The data cache of the course for the kernels, with the sequences this notebook loads."""
+        if self.data_dir:
+            os.environ["ODOLIB_DATA"] = os.path.realpath(os.path.expanduser(self.data_dir))
+        if not self.prepare_data:
+            return
+        from ..sim.sequences import SEQUENCES, sequence_path
+        names = set()
+        for cell in nb.cells:
+            if cell.cell_type == "code":
+                names |= set(re.findall(r"load_sequence\(\s*['\"]([\w-]+)['\"]\s*\)", cell.source))
+        for name in sorted(names & set(SEQUENCES)):
+            start = time.perf_counter()
+            path = sequence_path(name)  # generated (under a lock) only if the cache lacks it
+            if time.perf_counter() - start > 5:
+                self.log.warning("generated the sequence %s for the kernels into %s (%.0f s)", name, path,
+                                 time.perf_counter() - start)
+
     def preprocess(self, nb, resources=None, km=None):
+        self._prepare_data(nb)
         NotebookClient.__init__(self, nb, km)
         self.reset_execution_trackers()
         self._check_assign_resources(resources)
@@ -223,6 +248,7 @@ class GradingExecute(Execute):
                 self._stop_kernel()
             else:
                 self._note_dropped(cell, index)
+                self._note_out_of_space(cell)
                 if not calls:  # a verified test cell changes nothing in the kernel to restore
                     ran.append(index)
                 continue
@@ -309,6 +335,23 @@ class GradingExecute(Execute):
             return super().output(outs, msg, display_id, cell_index)
         self._output_dropped[cell_index] = self._output_dropped.get(cell_index, 0) + size
         return None
+
+    def _note_out_of_space(self, cell) -> None:
+        """A clear line under an error that says the sandbox's scratch space ran out."""
+        for output in list(cell.get("outputs", [])):
+            if output.get("output_type") != "error":
+                continue
+            text = f"{output.get('ename', '')}: {output.get('evalue', '')}"
+            if re.search(r"No space left on device|Errno 28|requested and \d+ written|Disk quota exceeded", text):
+                limits = self.km.limits if isinstance(self.km, SandboxKernelManager) else None
+                sizes = (f" (working folder {limits.workdir_size // 2**20} MiB, /tmp {limits.tmp_size // 2**20} MiB, "
+                         f"generated data {limits.data_size // 2**20} MiB)" if limits else "")
+                cell.outputs.append(new_output("stream", name="stdout", text=(
+                    f"[grader] this cell ran out of disk space in the grading sandbox{sizes}: the grader gives "
+                    "each submission small private scratch folders. Files written while graded must stay small; "
+                    "simulator data should come from the course's data cache (the instructor runs `make data`).\n")))
+                self.log.warning("cell ran out of space in the sandbox: %s", text[:200])
+                return
 
     def _note_dropped(self, cell, index: int) -> None:
         dropped = self._output_dropped.pop(index, 0)

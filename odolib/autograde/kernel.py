@@ -2,7 +2,7 @@
 
 nbgrader's autograde executes a notebook with nbclient, which asks a kernel manager to start
 the kernel of the notebook's kernelspec. :class:`SandboxKernelManager` is that manager with
-three changes:
+these changes:
 
 * the kernelspec's command is wrapped by :func:`odolib.autograde.sandbox.bwrap_command`
   (namespaces, unprivileged user, resource limits, read-only environment);
@@ -10,7 +10,10 @@ three changes:
   the only folder the kernel shares with the grader: the sandbox has a network namespace of
   its own, so TCP on the grader's loopback could not reach it, and no port is opened;
 * interrupts are sent as ``interrupt_request`` messages on the control channel (the signal
-  of the default mode would reach the sandbox's outer process, not the kernel).
+  of the default mode would reach the sandbox's outer process, not the kernel);
+* the kernel starts through :mod:`odolib.grading.boot`, which imports the checker before any
+  cell runs, and gets the request and result folders of verified test cells
+  (:mod:`odolib.autograde.trusted`): ``inbox`` read-only, ``outbox`` its own.
 
 Each manager holds one user slot (see :func:`odolib.autograde.sandbox.claim_slot`) from the
 kernel's start to its cleanup, so concurrent kernels never share a user id.
@@ -45,6 +48,17 @@ def visible_files(cwd: Path) -> list[Path]:
             continue
         out.append(entry)
     return out
+
+
+def boot_command(argv: list[str]) -> list[str]:
+    """The kernel's command with ``-m ipykernel_launcher`` replaced by ``-m odolib.grading.boot``
+    (the checker is imported before any cell runs); any other command stays as it is."""
+    argv = list(argv)
+    for i in range(len(argv) - 1):
+        if argv[i] == "-m" and argv[i + 1] == "ipykernel_launcher":
+            argv[i + 1] = "odolib.grading.boot"
+            break
+    return argv
 
 
 def _short_tmp() -> str:
@@ -117,6 +131,7 @@ class SandboxKernelManager(AsyncKernelManager):
         session = (kw.get("env") or {}).get("JPY_SESSION_NAME")
         kw["env"] = kernel_environment(cwd, self.limits, {"JPY_SESSION_NAME": session} if session else None)
         kernel_cmd, kw = await super()._async_pre_start_kernel(**kw)
+        kernel_cmd = boot_command(kernel_cmd)
         if self._slot.uid is not None:  # the kernel's user must read the key of its channels
             os.chown(self.connection_file, self._slot.uid, self._slot.gid)
         self.kernel_spec.interrupt_mode = "message"

@@ -37,6 +37,14 @@ from dataclasses import dataclass, field
 
 __all__ = ["ShortcutUsed", "Forbidden", "resolve", "guard"]
 
+# The profiler functions as they are when this module is imported (in a grading kernel: before
+# any cell of the submission runs, see odolib.autograde.kernel), so that replacing
+# ``sys.setprofile`` later does not switch the guard off.
+_setprofile, _getprofile, _thread_setprofile = sys.setprofile, sys.getprofile, threading.setprofile
+#: Calls that would switch the guard off while a graded function runs: refused like a shortcut.
+GUARD_OFF = {("sys", "setprofile"): "sys.setprofile (it would switch off the shortcut guard)",
+             ("sys", "settrace"): "sys.settrace (it would switch off the shortcut guard)"}
+
 
 class ShortcutUsed(BaseException):
     """Raised into the student's code at a forbidden call (a BaseException, not caught by
@@ -122,7 +130,11 @@ def _cython_methods(cls: type) -> bool:
 
 
 def _add_callable(target, name: str, out: Forbidden, codes: dict, c_keys: dict) -> None:
-    target = inspect.unwrap(target) if callable(target) else target
+    if callable(target) and inspect.unwrap(target) is not target:
+        # a decorated function: its wrapper's code is shared with other functions (scipy's batch
+        # wrapper), so the wrapper object itself is swapped for a tripwire, the inner one registered
+        out.swaps.append((name, target))
+        target = inspect.unwrap(target)
     if isinstance(target, (staticmethod, classmethod)):
         target = target.__func__
     if isinstance(target, property):
@@ -167,7 +179,7 @@ def _compiled_members(module: types.ModuleType, prefix: str, out: Forbidden) -> 
             owner = getattr(value, "__module__", None) or ""
             if not (owner == prefix or owner.startswith(prefix + ".")):
                 continue
-            if _compiled_without_events(value):
+            if _compiled_without_events(value) or (callable(value) and hasattr(value, "__wrapped__")):
                 out.swaps.append((f"{owner}.{getattr(value, '__qualname__', attr)}", value))
 
 
@@ -224,6 +236,9 @@ def resolve(names: list[str], allowed: list[str] | tuple[str, ...] = ()) -> Forb
     return _resolve(tuple(names), tuple(allowed))
 
 
+_THREAD_SETPROFILE_CODE = getattr(threading.setprofile, "__code__", None)
+
+
 class _Hook:
     def __init__(self, forbidden: Forbidden):
         self.forbidden = forbidden
@@ -253,6 +268,9 @@ class _Hook:
         if event == "call":
             if self._allowed:
                 return
+            if frame.f_code is _THREAD_SETPROFILE_CODE and frame.f_back is not None \
+                    and frame.f_back.f_code is not _GUARD_CODE:
+                self._hit("threading.setprofile (it would switch off the shortcut guard)")
             _, name, allowed = self._classify(frame)
             if allowed:
                 self._allowed.append(frame)
@@ -264,6 +282,8 @@ class _Hook:
         elif event == "c_call" and not self._allowed:
             module = getattr(arg, "__module__", None)
             key = (module, getattr(arg, "__qualname__", None))
+            if key in GUARD_OFF and frame.f_code is not _GUARD_CODE:
+                self._hit(GUARD_OFF[key])
             if key in self.forbidden.allowed_c:
                 return
             name = self.c_keys.get(key)
@@ -306,6 +326,31 @@ class _Tripwire:
         return False
 
 
+_where: dict[int, tuple[Forbidden, set, list]] = {}   # id(Forbidden) -> (it, modules scanned, hits)
+
+
+def _found_in_modules(forbidden: Forbidden, targets: dict) -> list:
+    """(module dict, key, object) of every loaded module that holds a target. Each module is
+    scanned once per policy; modules loaded since are scanned on the next call."""
+    _, scanned, hits = _where.setdefault(id(forbidden), (forbidden, set(), []))
+    if len(scanned) != len(sys.modules):
+        for name, module in list(sys.modules.items()):
+            if name in scanned:
+                continue
+            scanned.add(name)
+            d = getattr(module, "__dict__", None)
+            if isinstance(d, dict):
+                hits += [(name, key) for key, value in list(d.items())
+                         if id(value) in targets and value is targets[id(value)][1]]
+    out = []
+    for name, key in hits:
+        d = getattr(sys.modules.get(name), "__dict__", None)
+        value = d.get(key) if isinstance(d, dict) else None
+        if value is not None and id(value) in targets and value is targets[id(value)][1]:
+            out.append((d, key, value))
+    return out
+
+
 def _swap_in(forbidden: Forbidden, hook: _Hook, namespaces) -> list:
     """Replace each compiled forbidden object by a tripwire in every loaded module and in the
     given namespaces (the student's globals and closure cells); return what to restore."""
@@ -314,15 +359,9 @@ def _swap_in(forbidden: Forbidden, hook: _Hook, namespaces) -> list:
         return restore
     targets = {id(obj): (name, obj) for name, obj in forbidden.swaps}
     wires = {key: _Tripwire(hook, name) for key, (name, _) in targets.items()}
-    for module in list(sys.modules.values()):
-        d = getattr(module, "__dict__", None)
-        if not isinstance(d, dict):
-            continue
-        for key, value in list(d.items()):
-            wire = wires.get(id(value))
-            if wire is not None and value is targets[id(value)][1]:
-                restore.append((d, key, value))
-                d[key] = wire
+    for d, key, value in _found_in_modules(forbidden, targets):
+        restore.append((d, key, value))
+        d[key] = wires[id(value)]
     for ns in namespaces:
         if isinstance(ns, dict):
             for key, value in list(ns.items()):
@@ -352,17 +391,20 @@ def guard(forbidden: Forbidden, namespaces=()):
         yield hook
         return
     restore = _swap_in(forbidden, hook, namespaces)
-    old_profile = sys.getprofile()
+    old_profile = _getprofile()
     old_thread_profile = getattr(threading, "_profile_hook", None)
-    sys.setprofile(hook)
-    threading.setprofile(hook)
+    _thread_setprofile(hook)  # (before the hook is on: it refuses threading.setprofile)
+    _setprofile(hook)
     try:
         yield hook
     finally:
-        sys.setprofile(old_profile)
-        threading.setprofile(old_thread_profile)
+        _setprofile(old_profile)
+        _thread_setprofile(old_thread_profile)
         for d, key, obj in reversed(restore):
             if key is None:
                 d.cell_contents = obj
             else:
                 d[key] = obj
+
+
+_GUARD_CODE = inspect.unwrap(guard).__code__  # the generator code of guard(): the one caller of the profiler
