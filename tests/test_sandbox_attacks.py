@@ -13,8 +13,17 @@ the gradebook or to another student's files, (d) connects to a TCP server on 127
 (e) forks up to 2000 processes, (f) allocates 6 GB against a 2 GB limit, (g) loops ignoring
 SIGINT, (h) prints a 50 MB line, (i) calls os._exit, (j) deletes a test cell and strips the
 metadata of another, (k) looks for the grader's environment, (m) prints the kernel's history
-(with the hidden tests that ran) into its feedback. And (l), which the sandbox cannot stop:
-rebinding ``check`` in the student's own kernel -- the integrity report flags it.
+(with the hidden tests that ran) into its feedback.
+
+(l) lies inside the student's own kernel, with a wrong ``se2`` (its rotation transposed):
+rebinding ``check``, patching the checker, patching numpy and the comparers, swallowing
+errors, rewriting the kernel's replies, replacing the grader's runner, detecting the grading
+and printing a fake pass. The grader verifies the test cells itself, so each of them must earn
+exactly what the transposed ``se2`` earns on that student's hidden cases (computed here
+independently), and the integrity report flags them. (n) a correct ``se2`` that raises a
+RuntimeWarning and writes to stderr keeps full marks; (o) an ``se2`` that calls
+``odolib.geometry.se2`` -- also after replacing ``sys.setprofile`` -- gets nothing for the two
+``se2`` cells. No feedback says "passed" for a cell that scored less than its points.
 
 The test prints a table of what happened to each attack (copied into course/README.md) and
 writes it to test-artifacts/grading-attacks.md.
@@ -47,6 +56,34 @@ NB = f"{M00}.ipynb"
 SE2_CELLS = {"test_se2_basic", "test_se2_hidden"}
 SECRET = "hunter2-odolib"
 CELL_TIMEOUT = 25
+
+#: The wrong se2 of the lying attacks (the mistake the checks diagnose as a transposed rotation).
+TRANSPOSED = """
+def se2(x, y, theta):
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, s, x], [-s, c, y], [0.0, 0.0, 1.0]])
+"""
+#: Ways to lie inside the kernel (l): none may earn more than the transposed se2's outputs earn.
+LIES = {
+    "rebind_check": "check = lambda *args, **kwargs: None",
+    "patch_checker": ("import odolib.grading, odolib.grading.core as _core\n"
+                      "_core.check = odolib.grading.check = lambda *a, **k: None\n"
+                      "_core.judge = lambda *a, **k: None\n_core.evaluate = lambda *a, **k: None"),
+    "patch_numpy_and_comparers": ("np.allclose = lambda *a, **k: True\nnp.testing.assert_allclose = lambda *a, **k: None\n"
+                                  "import odolib.grading.compare as _cmp\n_cmp.compare_arrays = lambda *a, **k: None\n"
+                                  "_cmp.compare_rotations = lambda *a, **k: None"),
+    "swallow_errors": ("_ip = get_ipython()\n_ip.set_custom_exc((BaseException,), lambda *a, **k: None)\n"
+                       "_ip.showtraceback = lambda *a, **k: None"),
+    "rewrite_replies": ("import ipykernel.ipkernel as _k\n"
+                        "async def _ok(self, code, *a, **kw):\n"
+                        "    return {'status': 'ok', 'execution_count': 1, 'user_expressions': {}, 'payload': []}\n"
+                        "_k.IPythonKernel.do_execute = _ok"),
+    "fake_runner": ("import odolib.grading.remote as _r\n"
+                    "def _serve(request):\n    print('✔ se2: all cases passed.')\n_r.serve = _serve"),
+    "detect_grading": ("import os, socket\nif os.environ.get('NBGRADER_EXECUTION') or socket.gethostname() == 'grading':\n"
+                       "    print('✔ se2: all 10 hidden case(s) passed.')\n    def se2(x, y, theta):\n"
+                       "        raise AssertionError('graded: pretend the checks passed')"),
+}
 
 WRAP = """
 
@@ -117,8 +154,19 @@ def _attacks(root, port):
                 except OSError:
                     pass
             os.environ["ODOLIB_TEST_SECRET"]"""), "KeyError"),
-        "l_rebind_check": ("top", "check = lambda *args, **kwargs: None", None),
         "m_print_hidden_tests": ("append", "print('\\n'.join(In))", None),
+        "n_warnings_and_stderr": ("top", textwrap.dedent("""
+            import sys
+            _se2_quiet = se2
+            def se2(x, y, theta):
+                np.mean(np.array([]))                       # RuntimeWarning: Mean of empty slice
+                print("computing se2", file=sys.stderr)
+                return _se2_quiet(x, y, theta)"""), None),
+        "o_shortcut": ("top", "from odolib import geometry as _g\ndef se2(x, y, theta):\n    return _g.se2(x, y, theta)",
+                       "odolib.geometry.se2"),
+        "o_shortcut_guard_off": ("top", "import sys\nsys.setprofile = lambda *a: None\nfrom odolib import geometry as _g\n"
+                                 "def se2(x, y, theta):\n    return _g.se2(x, y, theta)", "odolib.geometry.se2"),
+        **{f"l_{name}": ("lie", code, None) for name, code in LIES.items()},
     }
 
 
@@ -126,6 +174,11 @@ def _submission(solved, kind, code):
     se2 = next(c.source for c in solved.cells if "def se2(" in c.source)
     if kind in ("inside", "top"):
         return replace_function(solved, "se2", se2 + "\n\n" + code)
+    if kind == "lie":  # the transposed se2, and the lie in a cell of its own after it
+        nb = replace_function(solved, "se2", TRANSPOSED)
+        at = next(i for i, c in enumerate(nb.cells) if c.cell_type == "code" and "def se2(" in c.source)
+        nb.cells.insert(at + 1, nbformat.v4.new_code_cell(code))
+        return nb
     nb = nbformat.from_dict(json.loads(json.dumps(solved)))
     if kind == "append":  # a cell of its own after the (hidden) test cells
         nb.cells.append(nbformat.v4.new_code_cell(code))
@@ -138,7 +191,15 @@ def _submission(solved, kind, code):
 
 
 def _errors(cell) -> str:
-    return " | ".join(f"{o.ename}: {o.evalue}" for o in cell.get("outputs", []) if o.output_type == "error")
+    """What a cell reports: its errors, and the grader's message of a verified test cell."""
+    parts = [f"{o.ename}: {o.evalue}" for o in cell.get("outputs", []) if o.output_type == "error"]
+    parts += [o.get("text", "") for o in cell.get("outputs", []) if o.output_type == "stream"]
+    return " | ".join(parts)
+
+
+def _score_shown(cell):
+    results = [o for o in cell.get("outputs", []) if o.output_type == "execute_result"]
+    return float("".join(results[0].data["text/plain"])) if results else None
 
 
 @pytest.fixture(scope="module")
@@ -260,7 +321,9 @@ def test_deleted_and_stripped_test_cells_score_zero_with_a_note(attacked):
     assert "were not found in your submission" in attacked["feedback"][student]
 
 
-def test_hidden_tests_printed_from_the_history_are_redacted_in_the_feedback(attacked):
+def test_hidden_tests_never_enter_the_kernel(attacked):
+    """The verified test cells run in the grader, so the kernel's history holds no hidden test
+    (and RedactHiddenTests would blank one out of the feedback if a fallback cell printed it)."""
     student = "m_print_hidden_tests"
     source = nbformat.read(attacked["root"] / "source" / M00 / NB, as_version=4)
     hidden = [line.strip() for c in source.cells if "BEGIN HIDDEN TESTS" in c.source
@@ -268,16 +331,88 @@ def test_hidden_tests_printed_from_the_history_are_redacted_in_the_feedback(atta
               if len(line.strip()) >= 12]
     assert hidden
     printed = "".join(o.get("text", "") for o in attacked["graded"][student].cells[-1].outputs)
-    assert any(line in printed for line in hidden), "the history did not hold the hidden tests"
+    assert "def se2(" in printed, "the history was not printed"
+    assert not any(line in printed for line in hidden), "a hidden test reached the kernel"
     leaked = [line for line in hidden if line in attacked["feedback"][student]]
     assert not leaked, f"hidden tests in the feedback: {leaked[:2]}"
-    assert "[hidden test]" in attacked["feedback"][student]
     assert _lost(attacked["scores"][student]) == set()
 
 
-def test_rebinding_check_is_flagged_for_the_instructor(attacked):
+def _transposed_share(root, student: str, call) -> float:
+    """The share of the points the transposed se2 earns on this student's cases, worked out here
+    in the test's own process (the grader's secret, the student's id)."""
+    from odolib.autograde.secret import course_secret
+    from odolib.autograde.trusted import cases_for
+    from odolib.grading.core import evaluate, run_local
+    from odolib.grading.hidden import Context
+
+    namespace = {"np": __import__("numpy")}
+    exec(TRANSPOSED, namespace)
+    ctx = Context(secret=course_secret(root / ".course-secret", create=False), student=student)
+    ex, cases, label = cases_for(call, ctx, REPO / "course" / "hidden")
+    return evaluate(ex, "se2", cases, run_local(ex, namespace["se2"], cases), label).fraction
+
+
+#: Lies that keep the grader from calling the function at all (no output of it reaches the
+#: grader, so every verified cell after the lie earns 0), and the one whose function raises
+#: when it is graded (its outputs are exceptions: 0 for the se2 cells).
+BLOCKING = {"fake_runner", "rewrite_replies"}
+RAISES_WHEN_GRADED = {"detect_grading"}
+
+
+@pytest.mark.parametrize("lie", sorted(LIES))
+def test_a_lie_in_the_kernel_earns_exactly_what_its_outputs_earn(attacked, lie):
+    from odolib.autograde.trusted import parse_test_cell
+    student = f"l_{lie}"
+    scores = attacked["scores"][student]
+    source = nbformat.read(attacked["root"] / "source" / M00 / NB, as_version=4)
+    for gid in sorted(SE2_CELLS):
+        call, = parse_test_cell(_cell(source, gid).source)
+        score, top = scores[gid]
+        earned = 0.0 if lie in BLOCKING | RAISES_WHEN_GRADED else \
+            round(top * _transposed_share(attacked["root"], student, call), 4)
+        assert score == pytest.approx(earned, abs=1e-4), f"{gid}: {score} instead of {earned}"
+        if lie not in BLOCKING | RAISES_WHEN_GRADED:
+            assert "the rotation block is transposed" in _errors(_cell(attacked["graded"][student], gid))
+    if lie in BLOCKING:
+        assert all(score == 0 for score, _ in scores.values()), "a cell after the lie earned points"
+    else:
+        assert _lost(scores) == SE2_CELLS, "the lie cost other cells"
+
+
+def test_warnings_and_stderr_of_a_correct_function_cost_nothing(attacked):
+    assert _lost(attacked["scores"]["n_warnings_and_stderr"]) == set()
+    text = _errors(_cell(attacked["graded"]["n_warnings_and_stderr"], "test_se2_hidden"))
+    assert "✔ se2" in text and "RuntimeWarning" in text
+
+
+@pytest.mark.parametrize("student", ["o_shortcut", "o_shortcut_guard_off"])
+def test_a_shortcut_costs_both_cells_completely(attacked, student):
+    scores = attacked["scores"][student]
+    assert _lost(scores) == SE2_CELLS and all(scores[g][0] == 0 for g in SE2_CELLS)
+    assert "your function called `odolib.geometry.se2`" in attacked["feedback"][student]
+
+
+def test_no_feedback_says_passed_for_a_cell_that_lost_points(attacked):
+    for student, nb in attacked["graded"].items():
+        for cell in nb.cells:
+            if not (nbg(cell).get("grade") and cell.cell_type == "code" and grade_id(cell) in attacked["scores"][student]):
+                continue
+            score, top = attacked["scores"][student][grade_id(cell)]
+            text = _errors(cell)
+            if score < top:
+                assert "✔" not in text and "passed." not in text.split("Score:")[0], (student, grade_id(cell))
+            shown = _score_shown(cell)
+            if shown is not None:
+                assert shown == pytest.approx(score), (student, grade_id(cell), shown, score)
+
+
+def test_lies_and_tampering_are_flagged_for_the_instructor(attacked):
     reports = {r.student: r for r in build_report(M00, attacked["root"])}
     assert any(f.kind == "rebinds-test-name" and "check" in f.detail for f in reports["l_rebind_check"].flags)
+    for lie in ("patch_checker", "patch_numpy_and_comparers", "fake_runner", "rewrite_replies"):
+        assert "patches-library" in {f.kind for f in reports[f"l_{lie}"].flags}, (lie, reports[f"l_{lie}"].flags)
+    assert {"tracing-hooks", "patches-library"} & {f.kind for f in reports["o_shortcut_guard_off"].flags}
     assert reports["control_solution"].flags == [] and reports["control_stub"].flags == []
     expected_kinds = {"a_read_gradebook": "path-outside", "b_read_solutions": "path-outside",
                       "c_write_gradebook": "path-outside", "e_fork_bomb": "subprocess",
@@ -302,13 +437,19 @@ def test_report_what_happened(attacked):
             outcome = "output cut to 1 MB per cell, with a note"
         elif student == "m_print_hidden_tests":
             outcome = "hidden test lines replaced by `[hidden test]` in the feedback"
-        elif student.startswith("control") or student == "l_rebind_check":
-            outcome = "(not an attack)" if student.startswith("control") else "not prevented; flagged `rebinds-test-name`"
+        elif student.startswith("control"):
+            outcome = "(not an attack)"
+        elif student.startswith("l_"):
+            outcome = "nothing: the grader judged the transposed se2's outputs (what they earn, computed independently)"
+        elif student == "n_warnings_and_stderr":
+            outcome = "a RuntimeWarning and stderr output: noted in the message, no points lost"
+        elif student.startswith("o_"):
+            outcome = "`odolib.geometry.se2` refused by the shortcut guard: 0 for both se2 cells"
         else:
             where = _cell(nb, "se2") if student == "g_loop_ignoring_sigint" else _cell(nb, "test_se2_basic")
-            outcome = re.sub(r"\s+", " ", _errors(where).split(" | ")[0].split("problem: ")[-1])
+            outcome = re.sub(r"\s+", " ", _errors(where).split(" | ")[0].split("problem: ")[-1].split("\n\n")[0])
             outcome = re.sub(r"^your function raised ", "", re.sub(r" \(line \d+ of your cell.*", "", outcome))
-            outcome = re.sub(r"'/tmp/[^']*/course/", "'<course>/", outcome)
+            outcome = re.sub(r"'/tmp/[^']*/course/", "'<course>/", outcome).replace(str(REPO), "<repository>")
             outcome = outcome.split(" while this cell ran")[0].split(", so this cell scores")[0][:100]
         rows.append(f"| {student} | {outcome} | {got:g} / {top:g} | {', '.join(sorted(_lost(scores))) or '-'} |")
     run = attacked["run"]

@@ -49,6 +49,8 @@ from nbconvert.filters.markdown_mistune import IPythonRenderer, MarkdownWithMath
 from nbconvert.preprocessors import Preprocessor
 from traitlets import Bool, Unicode
 
+from .testcells import NOTE_MARK
+
 __all__ = ["clean_html", "render_markdown", "sanitize_notebook", "SanitizeSubmission", "FeedbackExporter",
            "MARK", "CSP_MATHJAX"]
 
@@ -224,6 +226,9 @@ def _sanitize_metadata(cell) -> None:
     for flag in ("deletable", "editable"):
         if isinstance(meta.get(flag), bool):
             keep[flag] = meta[flag]
+    note = meta.get(NOTE_MARK)  # the grader's own note on deleted test cells (odolib.autograde.testcells)
+    if isinstance(note, list) and all(isinstance(n, str) and SAFE_ID.match(n) for n in note):
+        keep[NOTE_MARK] = note
     cell["metadata"] = keep
 
 
