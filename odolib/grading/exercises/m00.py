@@ -143,8 +143,14 @@ def _rpy_compare(got, exp):
     return compare_angles(np.asarray(got, dtype=float), np.asarray(exp, dtype=float), atol=1e-7)
 
 
-def _gimbal_case(pitch: float, roll: float, yaw: float) -> Case:
+def _gimbal_case(pitch: float, roll: float, yaw: float, snap: bool = False) -> Case:
+    """A case at gimbal lock (pitch = ±pi/2) built from roll and yaw. With ``snap`` the entries
+    that vanish at the lock (R[0,0], R[1,0], R[2,1], R[2,2]: multiples of cos(pitch), about 6e-17
+    from rounding) are set to exactly 0, as in a matrix measured at the lock: then the roll and
+    yaw of the general formulas are lost, and only the lock's own formula finds them."""
     R = g.rpy_to_matrix(roll, pitch, yaw)
+    if snap:
+        R[np.abs(R) < 1e-12] = 0.0
 
     def verify(got):
         try:
@@ -177,7 +183,8 @@ def _m2r_basic(rng):
 
 def _atan_rpy(R):
     pitch = np.arcsin(-R[2, 0])
-    return np.arctan(R[2, 1] / R[2, 2]), pitch, np.arctan(R[1, 0] / R[0, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):   # 0/0 at an exact gimbal lock
+        return np.arctan(R[2, 1] / R[2, 2]), pitch, np.arctan(R[1, 0] / R[0, 0])
 
 
 register(Exercise(
