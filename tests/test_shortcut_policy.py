@@ -18,7 +18,7 @@ from odolib.grading import exercise_ids, get_exercise, guard
 from odolib.grading.core import evaluate, run_local
 from odolib.grading.guard import _import_longest, _is_module_name
 
-from .conftest import MODULES
+from .conftest import MODULES, REPO
 
 PREFIXES = sorted({m.split("_", 1)[0] for m in MODULES})
 SKIP = ("tests", "test", "testing", "conftest", "setup", "__main__", "benchmarks", "grading", "autograde")
@@ -147,3 +147,11 @@ def test_a_helper_the_exercise_allows_is_not_refused():
         return alignment.ransac_rigid(pts_ref, pts_cur, 0.1)
     out, = run_local(ex, uses_ransac, case)
     assert out.shortcut == "odolib.alignment.ransac_rigid"
+
+
+def test_the_guide_lists_each_exercises_policy():
+    from odolib.grading.policy import TABLE_BEGIN, TABLE_END, policy_table
+    guide = (REPO / "course" / "README.md").read_text()
+    assert TABLE_BEGIN in guide and TABLE_END in guide
+    shown = guide[guide.index(TABLE_BEGIN):guide.index(TABLE_END) + len(TABLE_END)]
+    assert shown == policy_table(), "course/README.md: regenerate the table with python -m odolib.grading.policy"

@@ -1,8 +1,14 @@
 """nbgrader's Execute preprocessor, hardened for untrusted submissions.
 
 ``GradingExecute`` replaces ``nbgrader.preprocessors.Execute`` in the course's autograde
-pipeline (``course/nbgrader_config.py``). It runs the notebook exactly as nbgrader does (same
-kernel, cell by cell, errors allowed, per-cell timeout), with four additions:
+pipeline (``course/nbgrader_config.py``). It runs the notebook as nbgrader does (same kernel,
+cell by cell, errors allowed, per-cell timeout), with these additions:
+
+0. **Test cells verified by the grader.** A test cell of ``check(...)`` calls is not run as
+   it is: the grader generates its cases, the kernel only calls the student's function on
+   their inputs, and the grader judges the outcomes and writes the cell's message and score
+   (:mod:`odolib.autograde.trusted`). The simulator's data of the course is prepared first
+   (``data_dir``, ``prepare_data``).
 
 1. **The sandbox.** Kernels start through :class:`odolib.autograde.kernel.SandboxKernelManager`.
    Where the sandbox is unavailable, grading stops with the reason, unless the instructor
@@ -25,7 +31,8 @@ kernel, cell by cell, errors allowed, per-cell timeout), with four additions:
    autograded notebook and the feedback.
 
 A cell given an error output here scores 0 like any failing test cell (nbgrader scores a
-test cell by the presence of an error output).
+test cell by the presence of an error output). A cell that runs out of the sandbox's scratch
+space gets a line saying so under its error.
 """
 
 from __future__ import annotations

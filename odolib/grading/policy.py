@@ -143,13 +143,20 @@ def policy(modules=(), jobs=(), functions=(), allowed=()) -> Policy:
     return Policy(tuple(modules), tuple(jobs), tuple(functions), tuple(allowed))
 
 
-def main() -> None:  # pragma: no cover - a listing for the instructor guide
+#: The markers around the table in course/README.md.
+TABLE_BEGIN = "<!-- the policy of every exercise: python -m odolib.grading.policy -->"
+TABLE_END = "<!-- end of the policy table -->"
+
+
+def policy_table(modules=("m00", "m01", "m02", "m03", "m04", "m05")) -> str:
+    """The instructor guide's table of what each exercise refuses (markdown, with its markers)."""
     from .core import exercise_ids, get_exercise
-    for module in ("m00", "m01", "m02", "m03", "m04", "m05"):
+    rows = [TABLE_BEGIN, "| exercise | refused while it runs |", "|---|---|"]
+    for module in modules:
         for exercise_id in exercise_ids(module):
-            ex = get_exercise(exercise_id)
-            print(f"| `{exercise_id}` | {ex.policy.describe()} |")
+            rows.append(f"| `{exercise_id}` | {get_exercise(exercise_id).policy.describe()} |")
+    return "\n".join(rows + [TABLE_END])
 
 
 if __name__ == "__main__":  # pragma: no cover
-    main()
+    print(policy_table())
