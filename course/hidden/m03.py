@@ -1,4 +1,10 @@
-"""Hidden cases of module m03 (instructor side; see odolib.grading.hidden)."""
+"""Hidden cases of module m03 (instructor side; see odolib.grading.hidden).
+
+Every case that is not an invalid input draws its inputs from the generator ``rng`` (seeded by
+the grader from the course secret and the student id): the points, and the numbers the case is
+about (voxel sizes and offsets, kernel scales and residuals, turns), which the descriptions
+format. lidar_odometry's cases draw a held-back drive of the course's pool instead.
+"""
 
 from __future__ import annotations
 
@@ -12,40 +18,83 @@ from odolib.normals import estimate_normals
 from odolib.shapes import box_surface, outline_2d, random_pose, room_scene
 from odolib.grading.exercises.m03 import (_KERNEL_NAMES, _icp_case, _independent, held_back_drive, lidar_case, _moved, _nn_case, _outlier_points, _p2l_case, _plane, _sphere)
 
+#: The words of the stubs' docstrings that state what a case checks (Case.rule).
+LISTS = "a list of lists is fine"
+TIES = "if several dst points are equally close, any of their indices is right"
+BOUNDARY = "voxel i spans [i v, (i + 1) v)"
+
+
+def _unit(rng) -> np.ndarray:
+    v = rng.normal(size=3)
+    return v / np.linalg.norm(v)
+
 
 def _nn_hidden(rng):
     a = rng.uniform(-10, 10, (400, 3))
     b = rng.uniform(-10, 10, (700, 3))
-    far = np.array([4e5, -1e6, 3e5])
+    far = _unit(rng) * rng.uniform(1.0e6, 1.4e6)     # the expanded |a|² - 2 a·b + |b|² cancels here
     c = far + rng.uniform(0, 1, (50, 3))
     d = far + rng.uniform(0, 1, (80, 3))
     dup = rng.uniform(0, 1, (30, 3))
-    dup_dst = np.vstack([dup, dup])                  # every dst point twice: either index is right
+    dup_dst = np.vstack([dup, dup])[rng.permutation(60)]   # every dst point twice: either index is right
     s, t = rng.uniform(-3, 3, (25, 3)), rng.uniform(-3, 3, (25, 3))
     return [
         _nn_case("400 src and 700 dst points in a 20 m cube", a, b),
         _nn_case("as many src as dst points (25 each: which way round is the search?)", s, t),
         _nn_case("a single dst point: every src point pairs with it", a[:10].copy(), b[:1].copy()),
-        _nn_case("clouds 1000 km from the origin (precision of the distance)", c, d),
-        _nn_case("dst contains every point twice (ties: either copy is right)", dup + 0.01, dup_dst),
-        _nn_case("points given as Python lists", a[:5].tolist(), b[:7].tolist()),
+        _nn_case(f"clouds {np.linalg.norm(far) / 1e3:.0f} km from the origin (precision of the distance)", c, d),
+        _nn_case("dst contains every point twice (ties: either copy is right)", dup + rng.normal(0, 0.01, (30, 3)),
+                 dup_dst, rule=TIES),
+        _nn_case("points given as Python lists", a[:5].tolist(), b[:7].tolist(), rule=LISTS),
         _nn_case("src and dst identical (distance 0, index i for point i)", b[:50].copy(), b[:50].copy()),
     ]
 
 
+def _boundary_points(rng, v: float) -> np.ndarray:
+    """Points exactly on voxel boundaries (integer multiples of v, some negative) and just below
+    and above them; v is a power of two, so that i v and (i v) / v are exact in floating point."""
+    corner = rng.integers(-6, 7, size=3) * v                 # on three boundaries
+    eps = 0.02 * v
+    signs = rng.choice([-1.0, 1.0], size=3)
+    neg = -np.abs(rng.integers(1, 7, size=3)) * v            # on boundaries at negative coordinates
+    return np.array([
+        corner,
+        corner - eps * signs,                                  # next to it: across some boundaries
+        corner + eps * signs,
+        corner + eps * rng.uniform(0.2, 1.0, size=3),          # just above: the same voxel as the corner
+        neg,
+        neg - eps * rng.uniform(0.2, 1.0, size=3),             # just below: the voxel below
+    ])
+
+
+def _one_voxel(rng, cloud, v: float):
+    """``cloud`` moved into one voxel of size v (larger than the cloud), of random index."""
+    lo, hi = cloud.min(axis=0), cloud.max(axis=0)
+    index = rng.integers(-3, 4, size=3)
+    return cloud - lo + index * v + rng.uniform(0.05, 0.95, size=3) * (v - (hi - lo))
+
+
 def _vd_hidden(rng):
     scene = room_scene(1500, seed=rng)
-    far = rng.uniform(-1, 1, (200, 3)) + [-37.3, 12.1, -5.5]
-    boundary = np.array([[1.0, 0.5, 0.0], [0.99, 0.49, 0.01], [1.01, 0.51, -0.01], [-1.0, -0.5, 0.0]])
+    v_fine = float(np.round(rng.uniform(0.2, 0.4), 2))
+    v_coarse = float(np.round(rng.uniform(1.5, 3.0), 1))
+    v_tiny = float(np.round(rng.uniform(0.0005, 0.002), 5))
+    v_one = float(np.round(rng.uniform(30.0, 80.0)))
+    center = rng.uniform(-60.0, 60.0, size=3)
+    far = rng.uniform(-1, 1, (200, 3)) + center
+    v_far = float(np.round(rng.uniform(0.5, 0.9), 2))
+    v_edge = float(2.0 ** rng.integers(-3, 2))                # 0.125 .. 2 m
+    v_list = float(np.round(rng.uniform(0.3, 0.6), 2))
     return [
-        Case("a room scene of 1500 points, voxel size 0.3 m", (scene, 0.3)),
-        Case("the same scene, voxel size 2 m (many points per voxel)", (scene, 2.0)),
-        Case("a tiny voxel of 1 mm: every point is its own voxel", (scene[:200], 0.001)),
-        Case("all points in one 50 m voxel: a single centroid", (scene[:100] + 10.0, 50.0)),
-        Case("a cluster around (-37, 12, -5.5): voxels are anchored at the origin, not at the cloud",
-             (far, 0.7)),
-        Case("points on and next to voxel boundaries (0.5 m voxels)", (boundary, 0.5)),
-        Case("points given as a Python list", (scene[:50].tolist(), 0.4)),
+        Case(f"a room scene of {len(scene)} points, voxel size {v_fine:g} m", (scene, v_fine)),
+        Case(f"the same scene, voxel size {v_coarse:g} m (many points per voxel)", (scene, v_coarse)),
+        Case(f"a tiny voxel of {v_tiny * 1e3:g} mm: every point is its own voxel", (scene[:200], v_tiny)),
+        Case(f"all points in one {v_one:g} m voxel: a single centroid", (_one_voxel(rng, scene[:100], v_one), v_one)),
+        Case(f"a cluster around ({center[0]:.0f}, {center[1]:.0f}, {center[2]:.1f}): voxels are anchored at the "
+             f"origin, not at the cloud", (far, v_far)),
+        Case(f"points on and next to voxel boundaries ({v_edge:g} m voxels)", (_boundary_points(rng, v_edge), v_edge),
+             rule=BOUNDARY),
+        Case("points given as a Python list", (scene[:50].tolist(), v_list), rule=LISTS),
     ]
 
 
@@ -70,9 +119,11 @@ def _p2p_hidden(rng):
                            "max_distance = 0.3 m (compare distances, not squared distances)",
                            src, dst, max_distance=0.3))
     ring = outline_2d(300, seed=rng)
-    T = g.se3(g.rot_z(-0.25), [-0.4, 0.3, 0.0])
-    cases.append(_icp_case("a planar outline turned by -14° (coplanar points: mind the reflection)",
-                           _moved(ring[1::2], T), ring))
+    yaw = float(rng.choice([-1.0, 1.0]) * rng.uniform(np.radians(11), np.radians(16)))
+    phi, shift = rng.uniform(0.0, 2.0 * np.pi), rng.uniform(0.4, 0.6)
+    T = g.se3(g.rot_z(yaw), [shift * np.cos(phi), shift * np.sin(phi), 0.0])
+    cases.append(_icp_case(f"a planar outline turned by {np.degrees(yaw):.0f}° (coplanar points: mind the "
+                           f"reflection)", _moved(ring[1::2], T), ring))
     box = box_surface(700, size=(2.0, 1.0, 0.6), seed=rng)
     T = random_pose(0.5, 0.5, seed=rng)
     cases.append(_icp_case("a box 2 x 1 x 0.6 m turned by 29°, initial guess 5° away", _moved(box[::2], T),
@@ -100,7 +151,7 @@ def _en_hidden(rng):
         Case("a plane 100 m from the origin, k = 10", (_plane(rng, 300, [0.2, -1.0, 0.4], 0.002) + 100.0,),
              {"k": 10}),
         Case("k larger than the number of points (invalid)", (rng.normal(size=(5, 3)),), {"k": 10},
-             raises=ValueError),
+             raises=ValueError, rule="ValueError if k > N"),
     ]
 
 
@@ -112,14 +163,63 @@ def _p2l_hidden(rng):
     T = random_pose(0.2, 0.3, seed=rng)
     box_src = _moved(box_surface(900, size=(2.0, 1.5, 1.0), seed=rng), T)
     return [
+        # independent samplings: the result is where the iteration settles, which another correct
+        # method reaches within about a millimetre (point-to-point steps end 3 mm or 0.08° off and more)
         _p2l_case("independent noisy samplings (2 mm) of the room, 4.6° and 0.25 m apart", src, dst, n,
-                  max_distance=1.0),
-        _p2l_case("15 % of src are points 5 m above the scene, max_distance = 0.8 m", src3, dst2, n2,
-                  max_distance=0.8),
+                  max_distance=1.0, t_tol=2e-3, r_tol=1e-3),
+        _p2l_case(f"{len(src3) - len(src2)} of the {len(src3)} src points "
+                  f"({(len(src3) - len(src2)) / len(src3):.0%}) are 5 m above the scene, max_distance = 0.8 m",
+                  src3, dst2, n2, max_distance=0.8, t_tol=2e-3, r_tol=1e-3),
         _p2l_case("two samplings of a box surface, 11° and 0.3 m apart", box_src, box,
-                  estimate_normals(box, k=10), max_distance=1.0),
+                  estimate_normals(box, k=10), max_distance=1.0, t_tol=2e-3, r_tol=1e-3),
         _p2l_case("src and dst identical: T stays the identity, rms 0", dst2[:400].copy(), dst2, n2),
     ]
+
+
+def _scale(rng, lo: float, hi: float) -> float:
+    """A kernel scale k in [lo, hi], with three significant digits (as shown in the description)."""
+    return float(f"{rng.uniform(lo, hi):.3g}")
+
+
+def _tukey_beyond(rng) -> Case:
+    k = _scale(rng, 0.5, 3.0)
+    beyond = [float(f"{rng.uniform(1.1, 1.5) * k:.3g}"), float(f"{-rng.uniform(3.0, 6.0) * k:.3g}")]
+    inside = [float(f"{rng.uniform(0.1, 0.5) * k:.3g}"), float(f"{-rng.uniform(0.8, 0.97) * k:.3g}")]
+    r = np.array(inside + beyond)[rng.permutation(4)]
+    return Case(f"Tukey, k = {k:g}: residuals {beyond[0]:g} and {beyond[1]:g} lie beyond k (weight exactly 0)",
+                (r, "tukey", k))
+
+
+def _huber_shape(rng) -> Case:
+    k = _scale(rng, 0.3, 2.0)
+    shape = [(2, 3), (3, 2), (2, 2, 2)][int(rng.integers(3))]
+    r = rng.normal(0.0, 3.0 * k, shape)
+    r.flat[int(rng.integers(r.size))] = 0.0                  # r = 0: weight 1, no division by 0
+    return Case(f"Huber, k = {k:g}: a {shape} array of residuals, one of them 0 (keep the shape)",
+                (r, "huber", k), rule="any shape")
+
+
+def _gm_huge(rng) -> Case:
+    k = _scale(rng, 0.05, 0.3)
+    big = float(f"{10 ** rng.uniform(5.5, 6.5):.2g}")
+    r = np.array([big, -big * rng.uniform(0.5, 1.0), 0.5 * k])[rng.permutation(3)]
+    return Case(f"Geman-McClure, k = {k:g}: huge residuals (up to {big:.1e}) get weight ~ 0, no overflow",
+                (r, "geman_mcclure", k))
+
+
+def _cauchy_list(rng) -> Case:
+    k = _scale(rng, 0.5, 3.0)
+    r = [0.0] + [float(f"{x:.3g}") for x in rng.normal(0.0, 2.0 * k, 4)]
+    return Case(f"Cauchy, k = {k:g}: residuals as a Python list", (r, "cauchy", k), rule="a list is fine")
+
+
+def _welsch_far(rng) -> Case:
+    k = _scale(rng, 0.2, 0.5)
+    u = rng.uniform(3.0, 4.0)
+    far = float(f"{u * k:.3g}")
+    r = np.array([far, -far, 0.3 * k])
+    return Case(f"Welsch, k = {k:g}: residuals of ±{far:g} (u = {far / k:.2g}) are almost ignored",
+                (r, "welsch", k))
 
 
 def _kw_hidden(rng):
@@ -131,16 +231,13 @@ def _kw_hidden(rng):
         cases.append(Case(f"{_KERNEL_NAMES[name]}, k = {k}: random residuals (just above and below k too)",
                           (r, name, k)))
     cases += [
-        Case("Tukey, k = 2: residuals 2.5 and -10 lie beyond k (weight exactly 0)",
-             (np.array([0.5, 1.9, 2.5, -10.0]), "tukey", 2.0)),
-        Case("Huber, k = 1: a (2,3) array of residuals (keep the shape)",
-             (np.array([[0.2, -3.0, 1.5], [-0.7, 8.0, 0.0]]), "huber", 1.0)),
-        Case("Geman-McClure, k = 0.1: huge residuals (1e6) get weight ~ 0, no overflow",
-             (np.array([1e6, -1e6, 0.05]), "geman_mcclure", 0.1)),
-        Case("Cauchy, k = 2: residuals as a Python list", ([0.0, 1.0, -2.0, 6.0], "cauchy", 2.0)),
-        Case("Welsch, k = 0.3: residuals of 1 m (u = 3.3) are almost ignored",
-             (np.array([1.0, -1.0, 0.1]), "welsch", 0.3)),
-        Case("an unknown kernel name 'bisquare' (invalid)", (np.ones(3), "bisquare", 1.0), raises=ValueError),
+        _tukey_beyond(rng),
+        _huber_shape(rng),
+        _gm_huge(rng),
+        _cauchy_list(rng),
+        _welsch_far(rng),
+        Case("an unknown kernel name 'bisquare' (invalid)", (np.ones(3), "bisquare", 1.0), raises=ValueError,
+             rule="ValueError for an unknown kernel"),
     ]
     return cases
 

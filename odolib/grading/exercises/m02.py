@@ -197,7 +197,7 @@ def _umeyama_basic(rng):
         Case("with_scale=True: the points scaled by 2.5, rotated, moved, 1 cm noise",
              (src4, _moved(rng, src4, scale=2.5, noise=0.01)), {"with_scale": True}),
         Case("only 2 point pairs (a 3-D rotation needs at least 3): ValueError",
-             (src[:2], _moved(rng, src[:2])), raises=ValueError),
+             (src[:2], _moved(rng, src[:2])), raises=ValueError, rule="N < 3"),
     ]
 
 

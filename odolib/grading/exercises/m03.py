@@ -130,9 +130,9 @@ def _nn_brute(src, dst, metric="l2", squared=False, reverse=False, argmax=False)
 
 
 def _nn_imprecise(got, expected, case) -> bool:
-    if "1000 km" not in case.description:
-        return False
     try:
+        if np.abs(np.asarray(case.args[1], dtype=float)).max() < 1e5:   # not far from the origin
+            return False
         d, e = np.asarray(got[1], dtype=float), np.asarray(expected[1], dtype=float)
         return d.shape == e.shape and bool(np.all(np.abs(d - e) <= 0.05))
     except Exception:
@@ -310,10 +310,11 @@ def _pair_rms(T, src, dst, max_distance, normals=None):
     return float(np.sqrt(np.mean(res**2)))
 
 
-def _icp_compare(max_iterations, t_tol, r_tol, plane=False):
+def _icp_compare(max_iterations, t_tol, r_tol, plane=False, data=None):
     """(T, info): T within (t_tol [m], r_tol [rad]) of the expected; info a dict whose
-    'iterations' is 1..max_iterations and whose 'rms' is the expected RMS (at the returned T, or
-    that of the last iteration's pairs before its update)."""
+    'iterations' is 1..max_iterations and whose 'rms' is the RMS of the kept pairs at the
+    returned T (the expected one's, that of the last iteration's pairs before its update, or --
+    given ``data`` = (src, dst, max_distance, normals) -- the one at the student's own T)."""
 
     def compare(got, expected):
         if got is None:
@@ -350,6 +351,9 @@ def _icp_compare(max_iterations, t_tol, r_tol, plane=False):
         accepted = [float(exp_info.get("rms", np.nan))]
         if exp_info.get("rms_history"):
             accepted.append(float(exp_info["rms_history"][-1]))     # the RMS before the last update
+        if data is not None:
+            src, dst, max_distance, normals = data
+            accepted.append(_pair_rms(T, src, dst, max_distance, normals))  # at the student's own T
         if not any(abs(rms - a) <= 1e-4 + 0.02 * a for a in accepted if np.isfinite(a)):
             what = "point-to-plane distances |(T p - q)·n|" if plane else "pair distances"
             return (f"info['rms'] = {rms:.6g}, but the RMS of the kept {what} at the returned T is "
@@ -366,8 +370,9 @@ def _icp_case(description, src, dst, T_init=None, max_iterations=60, tolerance=1
     if np.isfinite(max_distance):
         kwargs["max_distance"] = max_distance
     iters = max_iterations if not defaults else 10_000
+    data = (np.asarray(src, float), np.asarray(dst, float), max_distance, None)
     return Case(description, (src, dst), kwargs,
-                compare=_icp_compare(iters, t_tol, r_tol), **extra)
+                compare=_icp_compare(iters, t_tol, r_tol, data=data), **extra)
 
 
 def _moved(dst_points, T_dst_src):
@@ -605,8 +610,9 @@ def _p2l_case(description, src, dst, normals, T_init=None, max_iterations=30, to
         kwargs["T_init"] = T_init
     if np.isfinite(max_distance):
         kwargs["max_distance"] = max_distance
+    data = (np.asarray(src, float), np.asarray(dst, float), max_distance, np.asarray(normals, float))
     return Case(description, (src, dst, normals), kwargs,
-                compare=_icp_compare(max_iterations, t_tol, r_tol, plane=True))
+                compare=_icp_compare(max_iterations, t_tol, r_tol, plane=True, data=data))
 
 
 def _independent(rng, n, angle, shift, noise=0.0):
