@@ -680,13 +680,18 @@ def _bumpy_depth(rng, shape=(30, 40)):
     return 2.0 + 0.3 * np.sin(u / 6.0) * np.cos(v / 5.0) + 0.002 * u
 
 
+SCENE_CAMERA = (130.0, 130.0, 79.5, 59.5, 160, 120)     # fx, fy, cx, cy, width, height
+#: The camera's body pose in the public scene (it looks along +x, turned 0.2 rad to the left).
+SCENE_BASE = se3(rot_z(0.2), [0.0, 0.3, 0.0])
+
+
 @functools.lru_cache(maxsize=None)
 def _rendered_scene():
     """A small rendered scene (poster wall, carpet, brick wall, two boxes) and its renderer,
     160x120, built once per process."""
     from ...camera import PinholeCamera
     from ...sim.render import RenderOptions, RgbdRenderer, box_facets, rect_facet
-    cam = PinholeCamera(130.0, 130.0, 79.5, 59.5, 160, 120)
+    cam = PinholeCamera(*SCENE_CAMERA)
     rng = np.random.default_rng(5)
     facets = rect_facet([3.0, 0.0, 0.0], [-1, 0, 0], 8.0, 6.0, "poster", max_size=1.0)
     facets += rect_facet([0.0, 0.0, -1.2], [0, 0, 1], 10.0, 10.0, "carpet", max_size=1.0)
@@ -694,6 +699,45 @@ def _rendered_scene():
     facets += box_facets([1.8, -0.4, -0.8], [0.5, 0.6, 0.8], 0.4, "cardboard", rng=rng)
     facets += box_facets([2.2, 0.7, -0.9], [0.4, 0.4, 0.6], -0.3, "wood", rng=rng)
     return cam, RgbdRenderer(facets, cam, RenderOptions(depth_max=10.0))
+
+
+@functools.lru_cache(maxsize=8)
+def _drawn_scene(seed: int):
+    """A scene of the same kind drawn from ``seed``: (camera, renderer, body pose of the camera).
+
+    The room corner (front wall, floor, side wall) moves by a few decimetres, its surfaces get
+    random texture offsets, orientations (one of the 8 symmetries of the texture square) and
+    tints, the front and side walls may swap their materials, and two boxes of random size,
+    yaw, material and place stand on the floor in view; the camera's body pose is drawn
+    around the public one. The textures themselves are the public scene's (generating others
+    costs seconds), the patches of them in view are not."""
+    from dataclasses import replace
+
+    from ...camera import PinholeCamera
+    from ...sim.render import RenderOptions, RgbdRenderer, box_facets, rect_facet
+    rng = np.random.default_rng(seed)
+    cam = PinholeCamera(*SCENE_CAMERA)
+    front_x, side_y, floor_z = rng.uniform(2.7, 3.5), rng.uniform(2.6, 3.6), -rng.uniform(1.05, 1.35)
+    front, side = ("poster", "brick") if rng.random() < 0.5 else ("brick", "poster")
+
+    def surface(center, normal, w, h, material):
+        pieces = rect_facet(center, normal, w, h, material, max_size=1.0,
+                            texture_offset=rng.uniform(0.0, 10.0, 2))
+        transform = int(rng.integers(8))
+        tint = tuple(float(v) for v in rng.uniform(0.8, 1.1, 3))
+        return [replace(f, texture_transform=transform, tint=tint) for f in pieces]
+
+    facets = surface([front_x, 0.0, 0.0], [-1, 0, 0], 8.0, 6.0, front)
+    facets += surface([0.0, 0.0, floor_z], [0, 0, 1], 10.0, 10.0, "carpet")
+    facets += surface([0.0, side_y, 0.0], [0, -1, 0], 8.0, 6.0, side)
+    for y_range in ((-0.7, -0.1), (0.4, 1.0)):
+        size = rng.uniform([0.35, 0.35, 0.5], [0.6, 0.65, 0.85])
+        center = [rng.uniform(1.6, front_x - 0.6), rng.uniform(*y_range), floor_z + size[2] / 2]
+        material = "cardboard" if rng.random() < 0.5 else "wood"
+        facets += box_facets(center, size, rng.uniform(-0.6, 0.6), material, rng=rng)
+    base = se3(rot_z(rng.uniform(0.05, 0.35)) @ rot_y(rng.uniform(-0.05, 0.05)),
+               [rng.uniform(-0.3, 0.2), rng.uniform(0.1, 0.5), rng.uniform(-0.1, 0.1)])
+    return cam, RgbdRenderer(facets, cam, RenderOptions(depth_max=10.0)), base
 
 
 _BODY_MOTIONS = {
@@ -707,25 +751,57 @@ _BODY_MOTIONS = {
 }
 
 
-@functools.lru_cache(maxsize=None)
-def _rendered_pair(name: str):
-    """(I_ref, D_ref, I_cur, K, T_cur_ref) of a named motion of the rendered scene (grey float
-    images, noisy depth), cached per process."""
+def _render_pair(cam, renderer, base, R_body, t_body, noise=(1, 2)):
+    """(I_ref, D_ref, I_cur, K, T_cur_ref) of the body motion (R_body, t_body) from the body
+    pose ``base`` (grey float images, noisy depth; ``noise``: seeds of the two frames' noise)."""
     import cv2
 
     from ...camera import T_BODY_OPTICAL
-    cam, r = _rendered_scene()
-    (rz, ry, rx), t = _BODY_MOTIONS[name]
-    base = se3(rot_z(0.2), [0.0, 0.3, 0.0])
     T_ref = base @ T_BODY_OPTICAL
-    T_cur = base @ se3(rot_z(rz) @ rot_y(ry) @ rot_x(rx), t) @ T_BODY_OPTICAL
-    rgb0, d0 = r.render(T_ref, rng=1)
-    rgb1, _ = r.render(T_cur, rng=2)
+    T_cur = base @ se3(R_body, t_body) @ T_BODY_OPTICAL
+    rgb0, d0 = renderer.render(T_ref, rng=int(noise[0]))
+    rgb1, _ = renderer.render(T_cur, rng=int(noise[1]))
     g = lambda im: cv2.cvtColor(im, cv2.COLOR_RGB2GRAY).astype(np.float64)
     out = (g(rgb0), d0.astype(np.float64), g(rgb1), cam.K.copy(), invert_pose(T_cur) @ T_ref)
     for a in out:
         a.setflags(write=False)
     return out
+
+
+@functools.lru_cache(maxsize=None)
+def _rendered_pair(name: str):
+    """(I_ref, D_ref, I_cur, K, T_cur_ref) of a named motion of the public rendered scene (grey
+    float images, noisy depth), cached per process."""
+    cam, r = _rendered_scene()
+    (rz, ry, rx), t = _BODY_MOTIONS[name]
+    return _render_pair(cam, r, SCENE_BASE, rot_z(rz) @ rot_y(ry) @ rot_x(rx), t)
+
+
+def _drawn_pair(seed: int, R_body, t_body, noise=(1, 2)):
+    """(I_ref, D_ref, I_cur, K, T_cur_ref) of the body motion (R_body, t_body) in the scene
+    drawn from ``seed`` (:func:`_drawn_scene`)."""
+    return _render_pair(*_drawn_scene(int(seed)), np.asarray(R_body, float), np.asarray(t_body, float), noise)
+
+
+def _drawn_depth(seed: int, noise: int = 1) -> np.ndarray:
+    """The reference depth image of the scene drawn from ``seed`` (the D_ref of
+    :func:`_drawn_pair` with the same noise seed)."""
+    from ...camera import T_BODY_OPTICAL
+    _, renderer, base = _drawn_scene(int(seed))
+    return renderer.render(base @ T_BODY_OPTICAL, rng=int(noise))[1].astype(np.float64)
+
+
+def _median_flow(D_ref, K, T) -> float:
+    """The median image motion [px] of the reference pixels with depth under the motion T."""
+    D = np.where(np.isfinite(D_ref), D_ref, 0.0)
+    vv, uu = np.nonzero(D > 0)
+    uv = np.column_stack([uu, vv]).astype(float)
+    X = camera.backproject(K, uv, D[vv, uu]) @ np.asarray(T)[:3, :3].T + np.asarray(T)[:3, 3]
+    front = X[:, 2] > 0.05
+    if not front.any():
+        return 0.0
+    moved = camera.project_points(K, X[front])
+    return float(np.median(np.linalg.norm(moved - uv[front], axis=1)))
 
 
 def _pr_basic(rng):
