@@ -154,4 +154,4 @@ def test_the_guide_lists_each_exercises_policy():
     guide = (REPO / "course" / "README.md").read_text()
     assert TABLE_BEGIN in guide and TABLE_END in guide
     shown = guide[guide.index(TABLE_BEGIN):guide.index(TABLE_END) + len(TABLE_END)]
-    assert shown == policy_table(), "course/README.md: regenerate the table with python -m odolib.grading.policy"
+    assert shown == policy_table(), "course/README.md: regenerate the table with python -m odolib.grading"

@@ -12,7 +12,7 @@ and may **allow** single functions inside a forbidden module where the exercise 
 m02 ``umeyama`` inside m04's ``rgbd_motion``). Names of packages that are not installed are
 skipped when the policy is resolved (:func:`odolib.grading.guard.resolve`): a student cannot
 call them either. The instructor guide lists the policy of every exercise
-(``python -m odolib.grading.policy`` prints it).
+(``python -m odolib.grading`` prints it).
 """
 
 from __future__ import annotations
@@ -144,7 +144,7 @@ def policy(modules=(), jobs=(), functions=(), allowed=()) -> Policy:
 
 
 #: The markers around the table in course/README.md.
-TABLE_BEGIN = "<!-- the policy of every exercise: python -m odolib.grading.policy -->"
+TABLE_BEGIN = "<!-- the policy of every exercise: python -m odolib.grading -->"
 TABLE_END = "<!-- end of the policy table -->"
 
 
@@ -157,6 +157,3 @@ def policy_table(modules=("m00", "m01", "m02", "m03", "m04", "m05")) -> str:
             rows.append(f"| `{exercise_id}` | {get_exercise(exercise_id).policy.describe()} |")
     return "\n".join(rows + [TABLE_END])
 
-
-if __name__ == "__main__":  # pragma: no cover
-    print(policy_table())
