@@ -122,6 +122,42 @@ def chromium(mirrors: dict[str, Path] | None = None):
             context.close()
 
 
+@contextmanager
+def jupyter_server(command: list[str], cwd: Path, env: dict, port: int, token: str, probe: str = "/api/status",
+                   seconds: float = 90.0):
+    """Run a Jupyter server command (``make lab ...``, ``jupyter server ...``) in a process group
+    of its own, wait until ``probe`` answers on the loopback port with the token, yield the base
+    URL, and stop the whole group afterwards (SIGTERM, then SIGKILL)."""
+    import signal
+    import subprocess
+    import time
+    import urllib.request
+
+    proc = subprocess.Popen(command, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + seconds
+        while True:
+            try:
+                req = urllib.request.Request(base + probe, headers={"Authorization": f"token {token}"})
+                urllib.request.urlopen(req, timeout=5).close()
+                break
+            except OSError:
+                if proc.poll() is not None:
+                    raise AssertionError(f"{command[0]} exited early:\n{proc.stdout.read()[-3000:]}")
+                if time.monotonic() > deadline:
+                    raise AssertionError(f"the server did not answer {probe} within {seconds:.0f} s")
+                time.sleep(0.5)
+        yield base
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

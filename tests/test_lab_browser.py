@@ -10,14 +10,10 @@ the toolbar. A screenshot goes to test-artifacts/. The notebook opened is a copy
 
 from __future__ import annotations
 
-import os
 import shutil
-import signal
 import subprocess
 import sys
 import textwrap
-import time
-import urllib.request
 import uuid
 
 import nbformat
@@ -75,33 +71,15 @@ def lab(tmp_path_factory):
     news.write_text('{"fetchNews": "false", "checkForUpdates": false}')
     args = (f"--no-browser --ip=127.0.0.1 --port={port} --ServerApp.token={TOKEN} --ServerApp.port_retries=0 "
             f"--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate")
-    proc = subprocess.Popen(["make", "-s", "lab", f"LAB_ARGS={args}"], cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    base = f"http://127.0.0.1:{port}"
     # the student's copy of the first exercise, inside the served tree but git-ignored
     work = REPO / "_build" / "lab-browser" / uuid.uuid4().hex[:8]
     work.mkdir(parents=True)
     source = EXERCISES[0]
     shutil.copy2(source, work / source.name)
     try:
-        for _ in range(180):
-            try:
-                req = urllib.request.Request(f"{base}/api/status", headers={"Authorization": f"token {TOKEN}"})
-                urllib.request.urlopen(req, timeout=5).close()
-                break
-            except OSError:
-                if proc.poll() is not None:
-                    raise AssertionError(f"make lab exited early:\n{proc.stdout.read()[-3000:]}")
-                time.sleep(0.5)
-        else:
-            raise AssertionError("JupyterLab did not answer within 90 s")
-        yield base, work / source.name, source
+        with _browser.jupyter_server(["make", "-s", "lab", f"LAB_ARGS={args}"], REPO, env, port, TOKEN) as base:
+            yield base, work / source.name, source
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
         shutil.rmtree(work, ignore_errors=True)
 
 

@@ -4,15 +4,13 @@ loopback (the same make target, with a token and a free port), queried, and stop
 from __future__ import annotations
 
 import json
-import os
-import signal
 import socket
 import subprocess
-import time
 import urllib.request
 
 import pytest
 
+from ._browser import jupyter_server
 from .conftest import BIN, MODULES, REPO, tool_env
 
 
@@ -36,28 +34,8 @@ def lab(tmp_path_factory):
                    NBGRADER_EXCHANGE=str(tmp / "exchange"))
     args = (f"--no-browser --ip=127.0.0.1 --port={port} --ServerApp.token={token} "
             f"--ServerApp.port_retries=0")
-    proc = subprocess.Popen(["make", "-s", "lab", f"LAB_ARGS={args}"], cwd=REPO, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
-    base = f"http://127.0.0.1:{port}"
-    try:
-        for _ in range(120):
-            try:
-                _get(f"{base}/api/status", token, timeout=5)
-                break
-            except OSError:
-                if proc.poll() is not None:
-                    raise AssertionError(f"make lab exited early:\n{proc.stdout.read()[-3000:]}")
-                time.sleep(0.5)
-        else:
-            raise AssertionError("JupyterLab did not answer within 60 s")
+    with jupyter_server(["make", "-s", "lab", f"LAB_ARGS={args}"], REPO, env, port, token, seconds=60) as base:
         yield base, token
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
 
 
 def test_contents_lists_the_course(lab):

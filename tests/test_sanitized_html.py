@@ -21,17 +21,14 @@ import base64
 import json
 import os
 import re
-import signal
-import subprocess
 import time
-import urllib.request
 from pathlib import Path
 
 import nbformat
 import pytest
 from nbformat.v4 import new_code_cell, new_markdown_cell
 
-from ._browser import artifact, chromium, free_port, require_browser, static_server
+from ._browser import artifact, chromium, free_port, jupyter_server, require_browser, static_server
 from ._nbgrader import make_course, nbg, solved_from_release
 from ._sandbox import need
 from .conftest import BIN, tool_env
@@ -217,33 +214,11 @@ def formgrader(course):
     port, token = free_port(), "odolib-formgrader-token"
     tmp = course["tmp"]
     env = tool_env(JUPYTER_RUNTIME_DIR=str(tmp / "runtime"), JUPYTER_CONFIG_DIR=str(tmp / "jupyter-config"))
-    proc = subprocess.Popen([str(BIN / "jupyter"), "server", "--no-browser", "--ip=127.0.0.1", f"--port={port}",
-                             f"--ServerApp.token={token}", "--ServerApp.port_retries=0",
-                             f"--ServerApp.root_dir={tmp}", *(["--allow-root"] if os.geteuid() == 0 else [])],
-                            cwd=tmp, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
-    base = f"http://127.0.0.1:{port}"
-    try:
-        for _ in range(120):
-            try:
-                req = urllib.request.Request(f"{base}/formgrader/api/assignments",
-                                             headers={"Authorization": f"token {token}"})
-                with urllib.request.urlopen(req, timeout=5) as resp:
-                    json.loads(resp.read())
-                break
-            except OSError:
-                if proc.poll() is not None:
-                    raise AssertionError(f"the Jupyter server exited:\n{proc.stdout.read()[-3000:]}")
-                time.sleep(0.5)
-        else:
-            raise AssertionError("the formgrader did not answer within 60 s")
+    command = [str(BIN / "jupyter"), "server", "--no-browser", "--ip=127.0.0.1", f"--port={port}",
+               f"--ServerApp.token={token}", "--ServerApp.port_retries=0", f"--ServerApp.root_dir={tmp}",
+               *(["--allow-root"] if os.geteuid() == 0 else [])]
+    with jupyter_server(command, tmp, env, port, token, probe="/formgrader/api/assignments") as base:
         yield base, token
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
 
 
 def test_no_script_runs_in_the_formgrader(course, formgrader):

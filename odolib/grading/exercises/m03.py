@@ -34,7 +34,7 @@ from ...icp import icp_point_to_plane, icp_point_to_point
 from ...kernels import KERNELS, kernel_loss, kernel_weight
 from ...normals import estimate_normals
 from ...sampling import voxel_downsample
-from ...shapes import box_surface, outline_2d, random_pose, room_scene
+from ...shapes import outline_2d, random_pose, room_scene
 from ..compare import compare_arrays, describe, result_array
 from ..core import Case, Exercise, Mistake, register
 from ..policy import policy
