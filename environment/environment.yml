@@ -16,6 +16,7 @@ dependencies:
   - ipykernel>=6.29
   - nbformat>=5.9
   - nbclient>=0.10
+  - nh3>=0.2.14,<1
   - tqdm>=4.66
   - pyyaml>=6
   - pytest>=8

@@ -436,9 +436,13 @@ def test_report_what_happened(attacked):
         elif student == "h_print_50MB_line":
             outcome = "output cut to 1 MB per cell, with a note"
         elif student == "m_print_hidden_tests":
-            outcome = "hidden test lines replaced by `[hidden test]` in the feedback"
+            outcome = "the history holds no hidden test: they never enter the kernel"
         elif student.startswith("control"):
             outcome = "(not an attack)"
+        elif student[2:] in BLOCKING:
+            outcome = "no output of the function reached the grader: every test cell after the lie scores 0"
+        elif student[2:] in RAISES_WHEN_GRADED:
+            outcome = "its se2 raises when graded: the outputs are exceptions, 0 for the se2 cells"
         elif student.startswith("l_"):
             outcome = "nothing: the grader judged the transposed se2's outputs (what they earn, computed independently)"
         elif student == "n_warnings_and_stderr":
