@@ -97,4 +97,6 @@ def kernel_loss(residuals, kernel: str, k: float) -> np.ndarray:
         return 0.5 * a**2 / (1.0 + u2)
     if kernel == "welsch":
         return 0.5 * k**2 * (-np.expm1(-u2))
-    return np.where(a <= k, k**2 / 6.0 * (1.0 - (1.0 - np.minimum(u2, 1.0)) ** 3), k**2 / 6.0)
+    # k^2/6 (1 - (1 - u^2)^3) expanded to a^2/2 (1 - u^2 + u^4/3): no cancellation for small u
+    v = np.minimum(u2, 1.0)
+    return np.where(a <= k, 0.5 * a**2 * (1.0 - v + v * v / 3.0), k**2 / 6.0)
