@@ -261,6 +261,17 @@ def _drive_case(offset: int, what: str):
     return lidar_case(f"{what}: {words}", scans, gt, kiss)
 
 
+def warm_cache() -> None:
+    """Generate the drives the generators read in the current context (with a course secret:
+    all ``variants``; without: the public hidden one), so no grading or validation run pays."""
+    ctx = context()
+    if ctx.secret is not None:
+        for k in range(max(1, ctx.variants)):
+            held_back_drive(ctx.seed("m03.lidar_odometry", "drive", k), ctx.cache_dir)
+    else:
+        held_back_drive(PUBLIC_DRIVE_SEED + 1, data_root() / ".grading-cache")
+
+
 def _lo_hidden(rng):
     return [_drive_case(1, "held back")]
 

@@ -33,7 +33,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["HIDDEN_ENV", "GRADED_BASIC", "hidden_dir", "load_hidden", "missing_group_message", "Context", "context", "using"]
+__all__ = ["HIDDEN_ENV", "GRADED_BASIC", "hidden_dir", "load_hidden", "warm_hidden", "missing_group_message", "Context", "context", "using"]
 
 #: Environment variable naming the folder of hidden case modules.
 HIDDEN_ENV = "ODOLIB_HIDDEN_CASES"
@@ -44,6 +44,7 @@ HIDDEN_ENV = "ODOLIB_HIDDEN_CASES"
 GRADED_BASIC = "basic (graded)"
 
 _loaded: dict[tuple[str, str], bool] = {}
+_modules: dict[tuple[str, str], object] = {}
 _folder_override: list[Path] = []
 
 
@@ -86,6 +87,21 @@ def load_hidden(module: str, folder: Path | None = None) -> bool:
     for exercise_id, groups in getattr(mod, "HIDDEN", {}).items():
         get_exercise(exercise_id).groups.update(groups)
     _loaded[key] = True
+    _modules[key] = mod
+    return True
+
+
+def warm_hidden(module: str, folder: Path | None = None) -> bool:
+    """Call ``warm_cache()`` of hidden module ``module`` (``"m03"``) of ``folder`` (default
+    :func:`hidden_dir`) if it defines one: it fills the caches its generators read in the current
+    :func:`context` (public seeds outside the grader). Returns whether there was one to call."""
+    folder = folder or hidden_dir()
+    if folder is None or not load_hidden(module, folder):
+        return False
+    fill = getattr(_modules[(str(Path(folder).resolve()), module)], "warm_cache", None)
+    if fill is None:
+        return False
+    fill()
     return True
 
 
