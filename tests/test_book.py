@@ -292,6 +292,7 @@ class Visit:
     broken_images: list[str] = field(default_factory=list)
     links: list[str] = field(default_factory=list)
     math: dict = field(default_factory=dict)
+    seconds: float = 0.0
 
 
 _MATH_STATE = """async () => {
@@ -304,6 +305,11 @@ _MATH_STATE = """async () => {
     loaded: !!window.MathJax && !!window.MathJax.version,
   };
 }"""
+
+
+#: How long a page may take to load and fall quiet (no request for 0.5 s) [ms]: MathJax
+#: typesets the longest lecture pages in seconds here, far longer on a loaded 2-core runner.
+SETTLE_MS = 120_000
 
 
 @pytest.fixture(scope="module")
@@ -329,17 +335,31 @@ def site(served):
         page.on("requestfailed", lambda r: current["v"].failed.append(f"{r.url} ({r.failure})"))
         page.on("response", lambda r: current["v"].failed.append(f"{r.url} (HTTP {r.status})")
                 if r.status >= 400 else None)
+        from playwright.sync_api import TimeoutError as PlaywrightTimeout
+        open_requests: set[str] = set()
+        page.on("request", lambda r: open_requests.add(r.url))
+        page.on("requestfinished", lambda r: open_requests.discard(r.url))
+        page.on("requestfailed", lambda r: open_requests.discard(r.url))
         for path in pages:
             rel = path.relative_to(HTML).as_posix()
             visit = current["v"] = Visit(f"{base}/{rel}")
-            page.goto(visit.url, wait_until="load")
-            page.wait_for_load_state("networkidle")
+            start = time.perf_counter()
+            page.goto(visit.url, wait_until="load", timeout=SETTLE_MS)
+            try:
+                page.wait_for_load_state("networkidle", timeout=SETTLE_MS)
+            except PlaywrightTimeout:
+                visit.failed.append(f"the page did not settle within {SETTLE_MS / 1000:.0f} s; "
+                                    f"requests still open: {sorted(open_requests)[:5]}")
+            visit.seconds = time.perf_counter() - start
             visit.math = page.evaluate(_MATH_STATE)
             visit.broken_images = page.evaluate(
                 "() => Array.from(document.images).filter(i => !i.complete || i.naturalWidth === 0).map(i => i.src)")
             visit.links = page.evaluate("() => Array.from(document.querySelectorAll('a[href]')).map(a => a.href)")
             visits.append(visit)
         blocked = list(browser.blocked)
+    slowest = sorted(visits, key=lambda v: -v.seconds)[:10]
+    _browser.artifact("book-page-times.txt").write_text(
+        "".join(f"{v.seconds:6.1f} s  {v.url[len(base):]}\n" for v in slowest))
     return base, visits, blocked
 
 

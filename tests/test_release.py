@@ -12,6 +12,9 @@ import pytest
 from ._nbgrader import grade_id, make_course, nbg
 from .conftest import MODULES, REPO
 
+# one worker generates the release once for the whole module (nbgrader takes ~5 s per assignment)
+pytestmark = pytest.mark.xdist_group("release")
+
 
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory):

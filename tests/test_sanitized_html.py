@@ -201,7 +201,7 @@ def _inspect(page) -> dict:
 def test_the_vectors_are_live_without_sanitising(course):
     """Control: plain nbconvert runs the submission's script (so the test below means something)."""
     html = _unsafe_render(course["course"])
-    with chromium() as browser, static_server(html.parent) as base:
+    with chromium({CDN: course["mirror"]}) as browser, static_server(html.parent) as base:
         page = browser.context.new_page()
         page.goto(f"{base}/{html.name}")
         found = _inspect(page)

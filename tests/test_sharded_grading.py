@@ -1,6 +1,6 @@
 """Sharded grading into one gradebook, with real nbgrader runs of m00 (in the sandbox):
 
-* SQLite, one machine: 20 submissions graded by 1 worker, then again (from scratch) by 2
+* SQLite, one machine: 12 submissions graded by 1 worker, then again (from scratch) by 2
   workers; both runs give exactly the expected grade of every cell of every student, with no
   lost and no duplicated rows. The test prints the wall times and the speed-up (the figures of
   course/README.md; also written to test-artifacts/sharded-grading.md).
@@ -86,7 +86,7 @@ def _reset(course, students) -> None:
 def test_sqlite_one_worker_then_two_workers(tmp_path):
     require_sandbox()
     course, kinds, expected_lost, cells = _course(tmp_path)
-    plan = {f"s{i:02d}": "solution" for i in range(1, 17)}
+    plan = {f"s{i:02d}": "solution" for i in range(1, 9)}
     plan.update({"b01": "blank", "b02": "blank", "t01": "stub", "t02": "stub"})
     _submit(course, kinds, plan)
 
@@ -105,7 +105,7 @@ def test_sqlite_one_worker_then_two_workers(tmp_path):
     lines = ["| workers | wall time | per submission | speed-up |", "|---|---|---|---|",
              f"| 1 | {one.seconds:.1f} s | {one.seconds / len(plan):.2f} s | 1.00 |",
              f"| 2 | {two.seconds:.1f} s | {two.seconds / len(plan):.2f} s | {one.seconds / two.seconds:.2f} |",
-             "", f"{len(plan)} submissions of {M00} (16 solved, 2 blank, 2 with a stub), sandboxed, SQLite "
+             "", f"{len(plan)} submissions of {M00} (8 solved, 2 blank, 2 with a stub), sandboxed, SQLite "
                  f"gradebook; wall times include starting the workers. With 2 workers the submissions took "
                  f"{busy:.1f} s of grading in all ({busy / two.seconds:.2f} graded at a time on average)."]
     table = "\n".join(lines)

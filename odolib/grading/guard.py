@@ -239,65 +239,97 @@ def resolve(names: list[str], allowed: list[str] | tuple[str, ...] = ()) -> Forb
 _THREAD_SETPROFILE_CODE = getattr(threading.setprofile, "__code__", None)
 
 
+_MISS = object()
+_THREAD_OFF = "threading.setprofile (it would switch off the shortcut guard)"
+
+
 class _Hook:
+    """The profile hook's state; :attr:`profile` is the function given to ``sys.setprofile``.
+
+    It runs on every call and return of the student's code (about a million events for a
+    filter over a sequence), so it is a closure over local names, and each verdict is computed
+    once: per code object for Python calls, per (module, qualified name, class of the bound
+    object) for compiled calls."""
+
     def __init__(self, forbidden: Forbidden):
         self.forbidden = forbidden
-        self.codes = forbidden.codes
-        self.c_keys = forbidden.c_keys
         self.violation: str | None = None
-        self._verdict: dict = {}        # id(code) -> (code, name or None, allowed)
-        self._allowed: list = []        # frames of allowed functions being run
+        self.profile = self._profile()
 
-    def _classify(self, frame):
-        code = frame.f_code
-        hit = self._verdict.get(id(code))
-        if hit is None:
-            if id(code) in self.forbidden.allowed_codes:
-                hit = (code, None, True)
+    def _profile(self):
+        forbidden, hit = self.forbidden, self._hit
+        codes, c_keys, allowed_c = forbidden.codes, forbidden.c_keys, forbidden.allowed_c
+        allowed_codes, module_of = forbidden.allowed_codes, forbidden.module_of
+        verdict: dict = {}     # id(code) -> (code kept alive, name or None, allowed)
+        c_verdict: dict = {}   # (module, qualname, owner class) -> name or None
+        by_id: dict = {}       # id(compiled function of a module) -> (it, key, name)
+        running_allowed: list = []   # frames of allowed functions being run
+        module_type, guard_code = types.ModuleType, _GUARD_CODE
+
+        def classify(frame, code):
+            if id(code) in allowed_codes:
+                v = (code, None, True)
+            elif code is _THREAD_SETPROFILE_CODE:
+                v = (code, _THREAD_OFF, False)
             else:
-                name = self.codes.get(id(code))
+                name = codes.get(id(code))
                 if name is None:
                     module = frame.f_globals.get("__name__") if frame.f_globals is not None else None
-                    if self.forbidden.module_of(module):
+                    if module_of(module):
                         name = f"{module}.{getattr(code, 'co_qualname', code.co_name)}"
-                hit = (code, name, False)
-            self._verdict[id(code)] = hit
-        return hit
+                v = (code, name, False)
+            verdict[id(code)] = v
+            return v
 
-    def __call__(self, frame, event, arg):
-        if event == "call":
-            if self._allowed:
+        def c_classify(key):
+            module, qualname, cls = key
+            if (module, qualname) in GUARD_OFF:
+                name = GUARD_OFF[(module, qualname)]
+            elif (module, qualname) in allowed_c:
+                name = None
+            else:
+                name = c_keys.get((module, qualname))
+                if name is None:
+                    if cls is not None:
+                        name = c_keys.get((cls.__module__, cls.__qualname__))
+                        if name is None and module_of(cls.__module__):
+                            name = f"{cls.__module__}.{cls.__qualname__}"
+                    elif module_of(module):
+                        name = f"{module}.{qualname}"
+            c_verdict[key] = name
+            return name
+
+        def profile(frame, event, arg):
+            if running_allowed:
+                if event == "return" and running_allowed[-1] is frame:
+                    running_allowed.pop()
                 return
-            if frame.f_code is _THREAD_SETPROFILE_CODE and frame.f_back is not None \
-                    and frame.f_back.f_code is not _GUARD_CODE:
-                self._hit("threading.setprofile (it would switch off the shortcut guard)")
-            _, name, allowed = self._classify(frame)
-            if allowed:
-                self._allowed.append(frame)
-            elif name is not None:
-                self._hit(name)
-        elif event == "return":
-            if self._allowed and self._allowed[-1] is frame:
-                self._allowed.pop()
-        elif event == "c_call" and not self._allowed:
-            module = getattr(arg, "__module__", None)
-            key = (module, getattr(arg, "__qualname__", None))
-            if key in GUARD_OFF and frame.f_code is not _GUARD_CODE:
-                self._hit(GUARD_OFF[key])
-            if key in self.forbidden.allowed_c:
-                return
-            name = self.c_keys.get(key)
-            if name is None:
-                owner = getattr(arg, "__self__", None)
-                if owner is not None and not isinstance(owner, types.ModuleType):
-                    cls = owner if isinstance(owner, type) else type(owner)
-                    name = self.c_keys.get((cls.__module__, cls.__qualname__))
-                    if name is None and self.forbidden.module_of(cls.__module__):
-                        name = f"{cls.__module__}.{cls.__qualname__}"
-                elif self.forbidden.module_of(module):
-                    name = f"{module}.{key[1]}"
-            if name is not None:
-                self._hit(name)
+            if event == "call":
+                code = frame.f_code
+                v = verdict.get(id(code)) or classify(frame, code)
+                if v[2]:
+                    running_allowed.append(frame)
+                elif v[1] is not None:
+                    if v[1] is not _THREAD_OFF or (frame.f_back is not None and frame.f_back.f_code is not guard_code):
+                        hit(v[1])
+            elif event == "c_call":
+                known = by_id.get(id(arg))
+                if known is not None and known[0] is arg:
+                    key, name = known[1], known[2]
+                else:
+                    owner = getattr(arg, "__self__", None)
+                    cls = None if owner is None or owner.__class__ is module_type else (
+                        owner if isinstance(owner, type) else owner.__class__)
+                    key = (getattr(arg, "__module__", None), getattr(arg, "__qualname__", None), cls)
+                    name = c_verdict.get(key, _MISS)
+                    if name is _MISS:
+                        name = c_classify(key)
+                    if cls is None:  # a module's function: long-lived, kept alive here (ids stay unique)
+                        by_id[id(arg)] = (arg, key, name)
+                if name is not None and (frame.f_code is not guard_code or (key[0], key[1]) not in GUARD_OFF):
+                    hit(name)
+
+        return profile
 
     def _hit(self, name: str):
         if self.violation is None:
@@ -393,8 +425,8 @@ def guard(forbidden: Forbidden, namespaces=()):
     restore = _swap_in(forbidden, hook, namespaces)
     old_profile = _getprofile()
     old_thread_profile = getattr(threading, "_profile_hook", None)
-    _thread_setprofile(hook)  # (before the hook is on: it refuses threading.setprofile)
-    _setprofile(hook)
+    _thread_setprofile(hook.profile)  # (before the hook is on: it refuses threading.setprofile)
+    _setprofile(hook.profile)
     try:
         yield hook
     finally:
