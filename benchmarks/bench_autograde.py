@@ -7,7 +7,9 @@
 For each module a temporary course is made from a checkout's own ``solutions/`` and
 ``course/nbgrader_config.py`` (as tests/_nbgrader.py does), ``n`` solved submissions are
 autograded with ``nbgrader autograde`` (sandboxed, one worker), and the wall time per submission
-is printed. With ``--other``, the same is done for the other checkout with its own virtual
+is printed; the course's grader cache (the held-back drives of m03, generated once per course
+secret, as ``make autograde`` does before its workers start) is filled before the clock starts.
+With ``--other``, the same is done for the other checkout with its own virtual
 environment (``OTHER/.venv``, e.g. a copy of this one whose editable ``odolib`` points there), the
 two alternating round by round so that the load of a shared machine falls on both alike; the
 ratio (this / other) is printed per module.
@@ -78,6 +80,10 @@ def grade(repo: Path, module: str, n: int, work: Path) -> float:
             release = json.loads((root / "release" / module / path.name).read_text())
             (folder / path.name).write_text(json.dumps(_solved(release, source)))
         (folder / "timestamp.txt").write_text("2026-01-01 12:00:00.000000 UTC")
+    warm = repo / "odolib" / "autograde" / "warm.py"
+    if warm.is_file() and "def warm_course" in warm.read_text():  # (an older checkout has none)
+        subprocess.run([str(bin_dir / "python"), "-m", "odolib.autograde.warm", "--course", str(root),
+                        module.split("_")[0]], cwd=root, env=env, capture_output=True, text=True, check=True)
     start = time.perf_counter()
     nbgrader("autograde", module)
     return (time.perf_counter() - start) / n

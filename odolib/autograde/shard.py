@@ -233,6 +233,10 @@ def grade(assignment: str, course_dir: str | Path = ".", jobs: int = 2, shard: t
     if not names:
         echo(f"{assignment}: no submissions to grade")
         return run
+    from .warm import warm_course
+    module = assignment.split("_", 1)[0]
+    for name, seconds in warm_course(course_dir, [module] if module[1:3].isdigit() else None).items():
+        echo(f"grading cache of the course: {name} ready ({seconds:.0f} s)")
     logs = Path(log_dir) if log_dir else None
     if logs is not None:
         logs.mkdir(parents=True, exist_ok=True)

@@ -15,16 +15,47 @@ from __future__ import annotations
 import importlib
 import pkgutil
 import time
+from pathlib import Path
 
 import odolib.grading.exercises as exercises
 from odolib.grading.hidden import warm_hidden
 
 
+def _modules() -> list[str]:
+    return sorted(m.name for m in pkgutil.iter_modules(exercises.__path__)
+                  if m.name[:1] == "m" and m.name[1:3].isdigit())
+
+
+def warm_course(course_dir: str | Path, modules: list[str] | None = None) -> dict[str, float]:
+    """Fill the grader's own cache of a course (``c.TrustedChecks.cache_dir``) with the hidden
+    data its students' cases draw from (the ``variants`` held-back drives of m03), generated from
+    the course secret; return the seconds each module took. ``shard.grade`` runs this before its
+    workers start, so that they do not each generate the same drive."""
+    from traitlets.config.loader import PyFileConfigLoader
+
+    from odolib.grading.hidden import using
+
+    from .trusted import TrustedChecks
+    course_dir = Path(course_dir).resolve()
+    config = PyFileConfigLoader("nbgrader_config.py", path=str(course_dir)).load_config()
+    root = Path(config.get("CourseDirectory", {}).get("root") or course_dir)
+    checks = TrustedChecks(config=config)
+    if not checks.enabled:
+        return {}
+    folder = checks.folder(root)
+    seconds = {}
+    with using(checks.context("", root), folder):
+        for name in modules or _modules():
+            start = time.perf_counter()
+            if warm_hidden(name, folder):
+                seconds[name] = time.perf_counter() - start
+    return seconds
+
+
 def warm(modules: list[str] | None = None) -> dict[str, float]:
     """Call ``warm_cache()`` of every grading module ``mNN`` and of its hidden case module where
     they define one; return the seconds each module took."""
-    names = modules or sorted(m.name for m in pkgutil.iter_modules(exercises.__path__)
-                              if m.name[:1] == "m" and m.name[1:3].isdigit())
+    names = modules or _modules()
     seconds = {}
     for name in names:
         module = importlib.import_module(f"odolib.grading.exercises.{name}")
@@ -37,6 +68,19 @@ def warm(modules: list[str] | None = None) -> dict[str, float]:
     return seconds
 
 
-if __name__ == "__main__":
-    for name, s in warm().items():
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    parser = argparse.ArgumentParser(prog="python -m odolib.autograde.warm", description=__doc__.split("\n")[0])
+    parser.add_argument("--course", type=Path, help="also fill this course's grader cache (its secret's drives)")
+    parser.add_argument("modules", nargs="*", help="course modules, e.g. m03 (default: all)")
+    args = parser.parse_args(argv)
+    for name, s in warm(args.modules or None).items():
         print(f"grading cache: {name} ready ({s:.0f} s)")
+    if args.course is not None:
+        for name, s in warm_course(args.course, args.modules or None).items():
+            print(f"grading cache of {args.course}: {name} ready ({s:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
