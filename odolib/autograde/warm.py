@@ -31,13 +31,12 @@ def warm_course(course_dir: str | Path, modules: list[str] | None = None) -> dic
     data its students' cases draw from (the ``variants`` held-back drives of m03), generated from
     the course secret; return the seconds each module took. ``shard.grade`` runs this before its
     workers start, so that they do not each generate the same drive."""
-    from traitlets.config.loader import PyFileConfigLoader
-
     from odolib.grading.hidden import using
 
+    from .shard import load_course_config
     from .trusted import TrustedChecks
     course_dir = Path(course_dir).resolve()
-    config = PyFileConfigLoader("nbgrader_config.py", path=str(course_dir)).load_config()
+    config = load_course_config(course_dir)
     root = Path(config.get("CourseDirectory", {}).get("root") or course_dir)
     checks = TrustedChecks(config=config)
     if not checks.enabled:
