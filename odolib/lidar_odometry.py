@@ -2,8 +2,10 @@
 
 Each scan goes through five steps (:meth:`LidarOdometry.register_frame`):
 
-1. **crop** the points to [min_range, max_range] (and, without deskewing, nothing else: the
-   course's scans are unskewed; real sweeps need motion compensation, Vizzo et al. sec. III-A);
+1. **deskew** (``deskew=True``, for scans with per-point times such as ``campus-drive-skewed``):
+   every point into the sensor frame at the scan time, under the constant velocity of the last
+   frame-to-frame motion (``odolib.deskew.deskew_scan``, Vizzo et al. sec. III-A), and **crop**
+   the points to [min_range, max_range];
 2. **voxelize** twice: a frame at ``v / 2`` for the map, a sparser source at ``1.5 v`` for the
    registration (``odolib.sampling.voxel_downsample``);
 3. **predict** the pose with a constant velocity, ``T_pred = T_{k-1} (T_{k-2}^-1 T_{k-1})``, and take
@@ -16,7 +18,9 @@ Each scan goes through five steps (:meth:`LidarOdometry.register_frame`):
 
 Poses are ``T_0_k``: scan k's sensor frame in the first scan's sensor frame (KITTI convention).
 
-Differences to KISS-ICP: correspondences come from a k-d tree over the map (rebuilt once per
+Differences to KISS-ICP: deskewing refers each scan to its scan time (the simulator centres the
+sweep on it), KISS-ICP to the end of the sweep (its poses belong to the last column's time);
+correspondences come from a k-d tree over the map (rebuilt once per
 scan) instead of the 27-voxel search; voxels keep centroids instead of the first point; the
 Geman-McClure scale is a parameter (KISS-ICP's kernel ``kappa^2 / (kappa + r^2)^2`` with
 ``kappa = sigma`` is the course's Geman-McClure weight with ``k = sqrt(kappa)``, see
@@ -31,6 +35,7 @@ from typing import Iterable
 import numpy as np
 
 from .adaptive_threshold import AdaptiveThreshold
+from .deskew import deskew_scan
 from .geometry import invert_pose
 from .icp import icp_robust
 from .kernels import KERNELS
@@ -38,7 +43,8 @@ from .sampling import voxel_downsample
 from .validation import as_points
 from .voxel_map import VoxelHashMap
 
-__all__ = ["LidarOdometryConfig", "LidarOdometry", "lidar_odometry", "crop_range", "kiss_icp_odometry", "run_sequence"]
+__all__ = ["LidarOdometryConfig", "LidarOdometry", "lidar_odometry", "crop_range", "kiss_icp_odometry",
+           "run_sequence", "lidar_poses_at", "METHODS"]
 
 
 @dataclass(frozen=True)
@@ -56,6 +62,11 @@ class LidarOdometryConfig:
     max_iterations, tolerance: of the ICP (500, 1e-4 on the norm of the step's twist).
     reference: "map" (the local voxel map, KISS-ICP) or "previous_scan" (scan-to-scan: the map is
         reset to the previous frame every scan; shows what accumulation buys).
+    deskew: motion-compensate each scan before registering it (needs per-point times and the
+        scan time, see :meth:`LidarOdometry.register_frame`; KISS-ICP: on by default).
+    deskew_to: the reference time of a deskewed scan and of its pose: "scan_time" (the time
+        given with the scan; the simulator's sweep is centred on it) or "sweep_end" (each scan's
+        latest point time, KISS-ICP's choice).
     """
 
     max_range: float = 100.0
@@ -70,6 +81,8 @@ class LidarOdometryConfig:
     max_iterations: int = 500
     tolerance: float = 1e-4
     reference: str = "map"
+    deskew: bool = False
+    deskew_to: str = "scan_time"
 
     def __post_init__(self) -> None:
         if not self.max_range > self.min_range >= 0:
@@ -83,6 +96,8 @@ class LidarOdometryConfig:
                 (isinstance(self.kernel_scale, (int, float)) and self.kernel_scale > 0)):
             raise ValueError(f"kernel_scale: expected 'sqrt_sigma', 'sigma/3' or a positive number, "
                              f"got {self.kernel_scale!r}")
+        if self.deskew_to not in ("scan_time", "sweep_end"):
+            raise ValueError(f"deskew_to: expected 'scan_time' or 'sweep_end', got {self.deskew_to!r}")
         if self.reference not in ("map", "previous_scan"):
             raise ValueError(f"reference: expected 'map' or 'previous_scan', got {self.reference!r}")
         if self.fixed_threshold is not None and not self.fixed_threshold > 0:
@@ -104,6 +119,7 @@ def crop_range(points: np.ndarray, min_range: float, max_range: float) -> np.nda
 class _State:
     poses: list = field(default_factory=list)
     last_delta: np.ndarray = field(default_factory=lambda: np.eye(4))
+    times: list = field(default_factory=list)
 
 
 class LidarOdometry:
@@ -148,11 +164,28 @@ class LidarOdometry:
         source = voxel_downsample(frame, 1.5 * v)
         return frame, source
 
-    def register_frame(self, points) -> np.ndarray:
-        """Register one scan ((N,3) points in its sensor frame [m]); returns its pose T_0_k (4,4)."""
+    def register_frame(self, points, timestamps=None, time: float | None = None) -> np.ndarray:
+        """Register one scan; returns its pose T_0_k (4,4).
+
+        points: (N,3) in the sensor frame [m] (each at its own firing time for a skewed scan).
+        timestamps, time: with ``config.deskew``, the (N,) firing times and the scan time [s]
+        (the reference time of the deskewed scan and of its pose, or the latest point time with
+        ``deskew_to="sweep_end"``); both required then. The first two scans are not deskewed
+        (no motion is known yet).
+        """
         c = self.config
         P = as_points("points", points)
-        P = crop_range(P, c.min_range, c.max_range)                           # 1. crop
+        if c.deskew:                                                          # 1. deskew,
+            if timestamps is None or time is None:
+                raise ValueError("timestamps, time: deskew=True needs each point's time and the scan time")
+            st = self._state
+            if st.times and not time > st.times[-1]:
+                raise ValueError(f"time: scan times must increase; got {time!r} after {st.times[-1]!r}")
+            if len(st.times) >= 2:
+                t_ref = time if c.deskew_to == "scan_time" else float(np.max(timestamps))
+                P = deskew_scan(P, timestamps, st.last_delta, st.times[-1] - st.times[-2], t_ref)
+            st.times.append(float(time))
+        P = crop_range(P, c.min_range, c.max_range)                           #    crop
         frame, source = self.voxelize(P)                                      # 2. voxelize
         last = self.last_pose
         prediction = last @ self._state.last_delta                            # 3. predict,
@@ -173,7 +206,8 @@ class LidarOdometry:
         return pose.copy()
 
 
-def lidar_odometry(scans: Iterable, config: LidarOdometryConfig | None = None, **overrides) -> np.ndarray:
+def lidar_odometry(scans: Iterable, config: LidarOdometryConfig | None = None,
+                   point_times: Iterable | None = None, times=None, **overrides) -> np.ndarray:
     """(N,4,4) poses ``T_0_k`` of every scan in the first scan's frame (the first is the identity).
 
     scans: an iterable of (M_k,3) point arrays in the sensor frame [m] (e.g. a KITTI loader's
@@ -181,24 +215,38 @@ def lidar_odometry(scans: Iterable, config: LidarOdometryConfig | None = None, *
         column is ignored).
     config: :class:`LidarOdometryConfig`; keyword ``overrides`` replace single fields, e.g.
         ``lidar_odometry(scans, voxel_size=0.5)``.
+    point_times, times: per-point firing times (an iterable of (M_k,) arrays) and the (N,) scan
+        times [s]; given both, the scans are deskewed (``deskew=True``), each to its scan time.
     """
+    if (point_times is None) != (times is None):
+        raise ValueError("point_times, times: give both (to deskew) or neither")
+    if point_times is not None:
+        overrides.setdefault("deskew", True)
     cfg = replace(config or LidarOdometryConfig(), **overrides)
     odom = LidarOdometry(cfg)
+    stamps = iter(point_times) if point_times is not None else None
+    scan_times = None if times is None else np.asarray(times, float)
     for i, scan in enumerate(scans):
         arr = np.asarray(scan)
         if arr.ndim == 2 and arr.shape[1] == 4:
             arr = arr[:, :3]
-        odom.register_frame(as_points(f"scans[{i}]", arr))
+        if stamps is None:
+            odom.register_frame(as_points(f"scans[{i}]", arr))
+        else:
+            odom.register_frame(as_points(f"scans[{i}]", arr), next(stamps), float(scan_times[i]))
     if not odom.poses.size:
         raise ValueError("scans: expected at least one scan")
     return odom.poses
 
 
-def kiss_icp_odometry(scans: Iterable, voxel_size: float = 1.0, max_range: float = 100.0) -> np.ndarray:
+def kiss_icp_odometry(scans: Iterable, voxel_size: float = 1.0, max_range: float = 100.0,
+                      point_times: Iterable | None = None) -> np.ndarray:
     """KISS-ICP (the ``kiss-icp`` package) on the same kind of input: (N,4,4) poses T_0_k.
 
-    Deskewing is off (the course's scans are unskewed) and the voxel size is set explicitly
-    (KISS-ICP's command line takes max_range / 100). The peer of :func:`lidar_odometry`.
+    Without ``point_times`` deskewing is off (the course's default scans are unskewed); with
+    them (an iterable of (M_k,) per-point times) KISS-ICP deskews each scan to the *end* of its
+    sweep, so its poses belong to each scan's latest point time. The voxel size is set
+    explicitly (KISS-ICP's command line takes max_range / 100). The peer of :func:`lidar_odometry`.
     """
     from kiss_icp.config import KISSConfig
     from kiss_icp.kiss_icp import KissICP
@@ -206,14 +254,18 @@ def kiss_icp_odometry(scans: Iterable, voxel_size: float = 1.0, max_range: float
     cfg = KISSConfig()
     cfg.mapping.voxel_size = float(voxel_size)
     cfg.data.max_range = float(max_range)
-    cfg.data.deskew = False
+    cfg.data.deskew = point_times is not None
     odom = KissICP(cfg)
     poses = []
+    stamps = iter(point_times) if point_times is not None else None
     for scan in scans:
         arr = np.array(scan, dtype=np.float64)[:, :3]      # a writable float64 copy for pybind
-        odom.register_frame(arr, np.array([]))
+        odom.register_frame(arr, np.array([]) if stamps is None else np.array(next(stamps), np.float64))
         poses.append(odom.last_pose.copy())
     return np.array(poses)
+
+
+METHODS = ("odolib", "odolib-deskew", "kiss-icp", "kiss-icp-deskew")
 
 
 def run_sequence(name: str = "campus-drive", first: int = 0, end: int | None = None,
@@ -222,15 +274,20 @@ def run_sequence(name: str = "campus-drive", first: int = 0, end: int | None = N
     """Run a LiDAR odometry on scans ``first..end-1`` of a named simulator sequence.
 
     method: "odolib" (:func:`lidar_odometry`, default config) or "kiss-icp"
-    (:func:`kiss_icp_odometry`). cache: reuse / store the result in the data folder
-    (``<data root>/.results/``, keyed by the sequence's version stamp, the range and the method),
-    so that a lecture can show a long run without paying for it; a read-only data folder just
-    means no caching. refresh: run anyway and overwrite the cached result (a benchmark).
-    compute: if False, return None instead of running when there is no cached result.
+    (:func:`kiss_icp_odometry`), each with "-deskew" to motion-compensate the scans with their
+    per-point times (sequences that have them, such as ``campus-drive-skewed``). cache: reuse /
+    store the result in the data folder (``<data root>/.results/``, keyed by the sequence's
+    version stamp, the range and the method), so that a lecture can show a long run without
+    paying for it; a read-only data folder just means no caching. refresh: run anyway and
+    overwrite the cached result (a benchmark). compute: if False, return None instead of running
+    when there is no cached result.
 
     Returns ``(poses, ground_truth, seconds_per_scan)``: (N,4,4) estimated and true LiDAR poses in
     the first used scan's frame, and the mean time per scan of the run that made the result
-    (measured when it ran, on that machine; reading the scans from disk included).
+    (measured when it ran, on that machine; reading the scans from disk included). The ground
+    truth is taken at the time each method's poses refer to: the scan time, except for
+    "kiss-icp-deskew", whose poses belong to the end of each sweep (each scan's latest point
+    time; interpolated from the 200 Hz ground truth).
     """
     import hashlib
     import json
@@ -238,16 +295,23 @@ def run_sequence(name: str = "campus-drive", first: int = 0, end: int | None = N
 
     from .sim.sequences import load_sequence, sequence_path
 
-    if method not in ("odolib", "kiss-icp"):
-        raise ValueError(f"method: expected 'odolib' or 'kiss-icp', got {method!r}")
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
     seq = load_sequence(name)
     lidar = seq.lidar
     if lidar is None:
         raise ValueError(f"name: the sequence {name!r} has no LiDAR")
+    deskew = method.endswith("-deskew")
+    if deskew and not lidar.has_point_times:
+        raise ValueError(f"method: {method!r} needs per-point times, which {name!r} has not "
+                         f"(use a motion-distorted sequence such as 'campus-drive-skewed')")
     end = len(lidar) if end is None else int(end)
     if not 0 <= first < end <= len(lidar):
         raise ValueError(f"first, end: expected 0 <= first < end <= {len(lidar)}, got {first}, {end}")
-    gt = lidar.lidar_poses.poses[first:end]
+    if method == "kiss-icp-deskew":
+        gt = lidar_poses_at(seq, [lidar.point_times(i).max() for i in range(first, end)])
+    else:
+        gt = lidar.lidar_poses.poses[first:end]
     gt = invert_pose(gt[0]) @ gt
     folder = sequence_path(name)
     stamp = (folder / ".odolib-sequence.json").read_text() if (folder / ".odolib-sequence.json").exists() else ""
@@ -259,8 +323,12 @@ def run_sequence(name: str = "campus-drive", first: int = 0, end: int | None = N
     if not compute:
         return None
     scans = (lidar.points(i) for i in range(first, end))
+    stamps = (lidar.point_times(i) for i in range(first, end)) if deskew else None
     start = time.perf_counter()
-    poses = lidar_odometry(scans) if method == "odolib" else kiss_icp_odometry(scans)
+    if method.startswith("odolib"):
+        poses = lidar_odometry(scans, point_times=stamps, times=lidar.times[first:end] if deskew else None)
+    else:
+        poses = kiss_icp_odometry(scans, point_times=stamps)
     seconds = (time.perf_counter() - start) / (end - first)
     if cache:
         try:
@@ -273,6 +341,16 @@ def run_sequence(name: str = "campus-drive", first: int = 0, end: int | None = N
     return poses, gt, seconds
 
 
+def lidar_poses_at(seq, times) -> np.ndarray:
+    """(M,4,4) true world poses ``T_w_lidar`` of a simulator sequence (a
+    :class:`~odolib.datasets.sequence.Sequence` with ground truth) at the given times [s],
+    interpolated on SE(3) from its 200 Hz ground truth: e.g. the pose of every column of a sweep."""
+    from .trajectory import interpolate_poses
+
+    gt = seq.ground_truth
+    return interpolate_poses(gt.timestamps, gt.poses, np.asarray(times, float)) @ seq.extrinsic("T_b_lidar")
+
+
 def add_lidar_command(subparsers):
     """Register ``odolib lidar`` on an argparse subparsers object: a (cached) run of a LiDAR
     odometry on a named sequence, with its drift, end-point error and time per scan."""
@@ -281,7 +359,8 @@ def add_lidar_command(subparsers):
         description="Run a LiDAR odometry on scans FIRST..END-1 of a named simulator sequence, or "
                     "reuse the result cached in the data folder, and print its drift.")
     p.add_argument("name", nargs="?", default="campus-drive", help="sequence (default: campus-drive)")
-    p.add_argument("--method", choices=("odolib", "kiss-icp"), default="odolib")
+    p.add_argument("--method", choices=METHODS, default="odolib",
+                   help="odolib or kiss-icp, '-deskew' to motion-compensate (needs per-point times)")
     p.add_argument("--first", type=int, default=0, help="first scan (default: 0)")
     p.add_argument("--end", type=int, default=None, help="one past the last scan (default: all)")
     p.add_argument("--refresh", action="store_true", help="run even if a cached result exists")

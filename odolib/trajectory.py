@@ -35,7 +35,7 @@ __all__ = [
     "read_kitti_poses", "write_kitti_poses", "read_kitti_times", "write_kitti_times",
     "read_tum", "write_tum",
     "read_euroc_groundtruth", "write_euroc_groundtruth",
-    "read_trajectory", "detect_format", "associate",
+    "read_trajectory", "detect_format", "associate", "interpolate_poses",
     "FORMATS", "ROTATION_TOLERANCE",
 ]
 
@@ -350,6 +350,36 @@ def _from_xyz_quat_rows(p: Path, linenos: np.ndarray, t: np.ndarray, xyz: np.nda
 # --------------------------------------------------------------------------------------------
 # KITTI
 # --------------------------------------------------------------------------------------------
+
+def interpolate_poses(timestamps, poses, query) -> np.ndarray:
+    """(M,4,4) poses at the ``query`` times (M,) [s], each on the geodesic between the two
+    samples around it: ``T_j exp(s log(T_j^-1 T_j+1))``, ``s = (q - t_j) / (t_j+1 - t_j)``.
+
+    timestamps: (N,) strictly increasing [s], N >= 2; poses: (N,4,4). Query times outside
+    [t_0, t_N-1] are extrapolated from the first or last pair (ValueError if more than one
+    sample interval outside, which is not interpolation any more).
+    """
+    from .geometry import invert_pose, se3_exp, se3_log
+    from .validation import as_timestamps
+
+    t = as_timestamps("timestamps", timestamps)
+    T = as_poses("poses", poses, min_count=2)
+    if len(T) != len(t):
+        raise ValueError(f"poses: expected one pose per timestamp ({len(t)}), got {len(T)}")
+    q = np.atleast_1d(as_array("query", query))
+    if q.ndim != 1:
+        raise ValueError(f"query: expected a 1-D array of times, got shape {q.shape}")
+    step = float(np.max(np.diff(t)))
+    if q.size and (q.min() < t[0] - step or q.max() > t[-1] + step):
+        raise ValueError(f"query: times must lie within [{t[0]}, {t[-1]}] (one sample interval "
+                         f"outside at most), got [{q.min()}, {q.max()}]")
+    out = np.empty((len(q), 4, 4))
+    for i, tk in enumerate(q):
+        j = int(np.clip(np.searchsorted(t, tk) - 1, 0, len(t) - 2))
+        s = (tk - t[j]) / (t[j + 1] - t[j])
+        out[i] = T[j] @ se3_exp(s * se3_log(invert_pose(T[j]) @ T[j + 1]))
+    return out
+
 
 def read_kitti_times(path: PathLike) -> np.ndarray:
     """The (N,) timestamps [s] of a KITTI ``times.txt`` (one number a line)."""

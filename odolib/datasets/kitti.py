@@ -35,7 +35,7 @@ from ..trajectory import Trajectory, read_kitti_poses, read_kitti_times, write_k
 
 __all__ = [
     "KittiOdometrySequence", "read_velodyne_bin", "write_velodyne_bin", "read_kitti_calib",
-    "write_kitti_calib",
+    "write_kitti_calib", "read_point_times", "write_point_times",
 ]
 
 PathLike = str | os.PathLike
@@ -71,6 +71,33 @@ def write_velodyne_bin(path: PathLike, scan) -> None:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     np.ascontiguousarray(a).tofile(p)
+
+
+def write_point_times(path: PathLike, offsets) -> None:
+    """Write each point's firing time as float32 seconds after its scan's time (a (M,) array).
+
+    KITTI's odometry scans carry no per-point times; the simulator's motion-distorted sequences
+    keep them beside the scans, in ``velodyne_times/NNNNNN.bin``, one float32 per point of the
+    scan of the same number.
+    """
+    a = np.asarray(offsets, dtype=np.float32)
+    if a.ndim != 1 or not np.all(np.isfinite(a)):
+        raise ValueError(f"offsets: expected a finite (M,) array of times [s], got shape {a.shape}")
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    np.ascontiguousarray(a).tofile(p)
+
+
+def read_point_times(path: PathLike, count: int | None = None) -> np.ndarray:
+    """The (M,) float64 per-point time offsets [s] of :func:`write_point_times`; ``count``: the
+    number of points of the scan, checked (a ValueError names the file on a mismatch)."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: no per-point times (only motion-distorted sequences have them)")
+    a = np.fromfile(p, dtype=np.float32).astype(np.float64)
+    if count is not None and len(a) != count:
+        raise ValueError(f"{p}: has {len(a)} times but the scan has {count} points")
+    return a
 
 
 def read_kitti_calib(path: PathLike) -> dict[str, np.ndarray]:
@@ -130,7 +157,8 @@ class KittiOdometrySequence:
     ``len(seq)`` scans; ``seq.scan(i)`` (M,4) float32 ``x, y, z, intensity``; ``seq.points(i)``
     (M,3) float64; iteration yields scans; ``seq.times`` (N,) [s]; ``seq.calib`` dict;
     ``seq.poses`` cam0 poses as in the file (Trajectory or None); ``seq.lidar_poses`` the LiDAR
-    poses ``T_l0_li``.
+    poses ``T_l0_li``; ``seq.point_times(i)`` (M,) per-point firing times [s] where the
+    sequence has them (``seq.has_point_times``).
     """
 
     def __init__(self, path: PathLike, poses_path: PathLike | None = None) -> None:
@@ -190,6 +218,18 @@ class KittiOdometrySequence:
     def points(self, i: int) -> np.ndarray:
         """Scan i: (M,3) float64 points in the LiDAR frame [m]."""
         return self.scan(i)[:, :3].astype(np.float64)
+
+    @property
+    def has_point_times(self) -> bool:
+        """Whether per-point firing times exist (``velodyne_times/``, motion-distorted scans)."""
+        return (self.path / "velodyne_times").is_dir()
+
+    def point_times(self, i: int) -> np.ndarray:
+        """Scan i: (M,) float64 firing time of each point [s] (``times[i]`` plus the offsets in
+        ``velodyne_times/``); FileNotFoundError for a sequence without per-point times."""
+        k = self._index(i)
+        n = self.scan_path(k).stat().st_size // 16
+        return self.times[k] + read_point_times(self.path / "velodyne_times" / f"{k:06d}.bin", n)
 
     def __getitem__(self, i: int) -> np.ndarray:
         return self.scan(i)

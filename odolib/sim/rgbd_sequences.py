@@ -54,8 +54,7 @@ import cv2
 import numpy as np
 
 from ..camera import T_BODY_OPTICAL, TUM_DEFAULT, PinholeCamera
-from ..geometry import invert_pose, se3_exp, se3_log
-from ..trajectory import Trajectory, write_tum
+from ..trajectory import Trajectory, interpolate_poses, write_tum
 from ..validation import as_poses, as_timestamps
 from .render import RenderOptions, RgbdRenderer
 
@@ -175,22 +174,12 @@ class RgbdStreamOptions:
     workers: int = 2
 
 
-def _interp_pose(T_a, T_b, s: float) -> np.ndarray:
-    """Geodesic interpolation ``T_a exp(s log(T_a^-1 T_b))``."""
-    return T_a @ se3_exp(s * se3_log(invert_pose(T_a) @ T_b))
-
-
 def _subframe_poses(i: int, timestamps, T_w_c, pose_fn, blur: MotionBlur) -> np.ndarray:
     t = timestamps[i]
     ts = t + np.linspace(-0.5, 0.5, int(blur.subframes)) * blur.exposure
     if pose_fn is not None:
         return np.asarray(pose_fn(ts), float)
-    out = []
-    for tk in ts:
-        j = int(np.clip(np.searchsorted(timestamps, tk) - 1, 0, len(timestamps) - 2))
-        s = (tk - timestamps[j]) / (timestamps[j + 1] - timestamps[j])
-        out.append(_interp_pose(T_w_c[j], T_w_c[j + 1], float(s)))
-    return np.stack(out)
+    return interpolate_poses(timestamps, T_w_c, ts)
 
 
 def _write_list(path: Path, what: str, name: str, stamps, files) -> None:

@@ -4,26 +4,32 @@
 first call generates the data into the cache (a few minutes for the full sequences, seconds
 for short versions such as ``frames=20``), later calls read it from there.
 
-=====================  ==========================================================================
-name                   content
-=====================  ==========================================================================
-``campus-drive``       a car once around a ~536 m city-block loop on terrain with relief, curbs
-                       and a 4 m hill (about 95 s, two stops): LiDAR 64 x 1024 at 10 Hz (KITTI
-                       odometry layout), IMU 200 Hz, wheel encoders 50 Hz (a wet stretch),
-                       GNSS 5 Hz (an outage, outliers), ground truth 200 Hz
-``campus-drive-flat``  the first 30 s of the same drive (driving off, the first corner, the
-                       east street; ~190 m) on perfectly flat ground (no relief, hill or
-                       curbs) through an open campus (the buildings and trees, no parked cars
-                       or street furniture): the ring pattern of the scans pulls
-                       point-to-point ICP towards zero motion (measured: KISS-ICP estimates 4 %
-                       of the 189 m; on the relief of ``campus-drive`` it is within 0.3 %)
-``lab-robot``          a differential-drive robot for 120 s in a 10 m x 10 m lab: wheel encoders
-                       100 Hz, IMU 200 Hz, magnetometer 50 Hz, RGB-D camera 10 Hz at 320 x 240
-                       (TUM RGB-D layout in ``rgbd/``), ground truth 200 Hz; no GNSS indoors
-``desk-rgbd``          a hand-held RGB-D camera over desks at 30 Hz with named segments (exposure
-                       change, low texture, motion blur, fast motion); built by
-                       ``odolib.sim.rgbd_sequences.build_desk_rgbd``
-=====================  ==========================================================================
+=======================  ==========================================================================
+name                     content
+=======================  ==========================================================================
+``campus-drive``         a car once around a ~536 m city-block loop on terrain with relief, curbs
+                         and a 4 m hill (about 95 s, two stops): LiDAR 64 x 1024 at 10 Hz (KITTI
+                         odometry layout), IMU 200 Hz, wheel encoders 50 Hz (a wet stretch),
+                         GNSS 5 Hz (an outage, outliers), ground truth 200 Hz
+``campus-drive-flat``    the first 30 s of the same drive (driving off, the first corner, the
+                         east street; ~190 m) on perfectly flat ground (no relief, hill or
+                         curbs) through an open campus (the buildings and trees, no parked cars
+                         or street furniture): the ring pattern of the scans pulls
+                         point-to-point ICP towards zero motion (measured: KISS-ICP estimates 4 %
+                         of the 189 m; on the relief of ``campus-drive`` it is within 0.3 %)
+``campus-drive-skewed``  the first 40 s of ``campus-drive`` (two corners, up to 10 m/s) with
+                         motion distortion: column j of a sweep fires at
+                         ``t + (j / 1024 - 1/2) / 10 Hz`` from the pose at that instant, and each
+                         point is in the sensor frame at its own firing time, as a real spinning
+                         LiDAR reports it; ``velodyne_times/NNNNNN.bin`` holds each point's time
+                         (float32 seconds after the scan time in ``times.txt``)
+``lab-robot``            a differential-drive robot for 120 s in a 10 m x 10 m lab: wheel encoders
+                         100 Hz, IMU 200 Hz, magnetometer 50 Hz, RGB-D camera 10 Hz at 320 x 240
+                         (TUM RGB-D layout in ``rgbd/``), ground truth 200 Hz; no GNSS indoors
+``desk-rgbd``            a hand-held RGB-D camera over desks at 30 Hz with named segments (exposure
+                         change, low texture, motion blur, fast motion); built by
+                         ``odolib.sim.rgbd_sequences.build_desk_rgbd``
+=======================  ==========================================================================
 
 Cache: the folder ``$ODOLIB_DATA`` if set, else ``$XDG_CACHE_HOME/odolib`` or
 ``~/.cache/odolib``; one sub-folder per name (``campus-drive``, ``campus-drive-frames20``, ...).
@@ -96,6 +102,11 @@ SEQUENCES = MappingProxyType({s.name: s for s in (
                  "ring-pattern undershoot)",
                  kwargs=(("flat_ground", True), ("parked_cars", False), ("street_furniture", False),
                          ("duration", 30.0))),
+    SequenceSpec("campus-drive-skewed", "odolib.sim.sequences:build_campus_drive",
+                 "the first 40 s of the campus drive with motion distortion: each LiDAR column "
+                 "fires at its own time within the sweep (per-point times in velodyne_times/)",
+                 kwargs=(("motion_distortion", True), ("duration", 40.0),
+                         ("name", "campus-drive-skewed"))),
     SequenceSpec("lab-robot", "odolib.sim.sequences:build_lab_robot",
                  "differential-drive robot, 120 s in a 10 m x 10 m lab: wheels, IMU, "
                  "magnetometer, RGB-D 10 Hz 320x240 (TUM), ground truth; no GNSS"),
@@ -273,9 +284,11 @@ def _rng(seed: int, stream: int, *more: int) -> np.random.Generator:
 
 def _lidar_worker(args, world=None, motion=None) -> int:
     """Generate and write the scans ``indices`` of a campus drive (in a worker process, which
-    rebuilds the deterministic world and motion, or in-process with the given ones)."""
-    out_dir, seed, flat_ground, parked_cars, furniture, times, indices = args
-    from ..datasets.kitti import write_velodyne_bin
+    rebuilds the deterministic world and motion, or in-process with the given ones); with motion
+    distortion also each point's firing time, as float32 seconds after the scan time, in
+    ``velodyne_times/NNNNNN.bin``."""
+    out_dir, seed, flat_ground, parked_cars, furniture, times, indices, distortion = args
+    from ..datasets.kitti import write_point_times, write_velodyne_bin
     from .lidar import Lidar, LidarConfig
     from .motion import car_loop_motion
     from .world import urban_world
@@ -284,10 +297,13 @@ def _lidar_worker(args, world=None, motion=None) -> int:
         world = urban_world(seed, flat_ground=flat_ground, parked_cars=parked_cars,
                             street_furniture=furniture)
         motion = car_loop_motion(world)
-    lidar = Lidar(LidarConfig(azimuth_steps=CAR_LIDAR_AZIMUTH_STEPS), T_b_l=CAR_LIDAR_MOUNT)
+    lidar = Lidar(LidarConfig(azimuth_steps=CAR_LIDAR_AZIMUTH_STEPS, motion_distortion=distortion),
+                  T_b_l=CAR_LIDAR_MOUNT)
     for k in indices:
         scan = lidar.scan(world, motion, times[k], _rng(seed, 101, k))
         write_velodyne_bin(Path(out_dir) / "velodyne" / f"{k:06d}.bin", scan.as_kitti())
+        if distortion:
+            write_point_times(Path(out_dir) / "velodyne_times" / f"{k:06d}.bin", scan.timestamps - scan.time)
     return len(indices)
 
 
@@ -374,12 +390,16 @@ def _config_dict(cfg) -> dict:
 
 def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_ground: bool = False,
                        parked_cars: bool = True, street_furniture: bool = True,
-                       duration: float | None = None, workers: int | None = None) -> Path:
+                       duration: float | None = None, workers: int | None = None,
+                       motion_distortion: bool = False, name: str | None = None) -> Path:
     """Generate ``campus-drive`` (flat ground, no parked cars: ``campus-drive-flat``) into out_dir.
 
     frames: keep the first N LiDAR scans (and every other sensor up to the last scan's time);
     seed: world layout and noise; flat_ground, parked_cars, street_furniture: see ``urban_world``;
     duration: keep only the first ``duration`` seconds of the drive (None: all of it);
+    motion_distortion: fire each LiDAR column at its own time from the pose at that instant
+    (``campus-drive-skewed``) and write the per-point times (``velodyne_times/``);
+    name: the sequence name written into ``sensors.yaml`` (default from ``flat_ground``);
     workers: processes for the LiDAR (default 2, or ``$ODOLIB_SIM_WORKERS``).
     """
     from ..datasets.kitti import write_kitti_sequence_metadata
@@ -410,10 +430,11 @@ def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_g
     n_workers = workers or _default_workers()
     if n_workers == 1 or len(times) < 8:
         _lidar_worker((str(out), seed, flat_ground, parked_cars, street_furniture, times,
-                       list(range(len(times)))), world, motion)
+                       list(range(len(times))), motion_distortion), world, motion)
     else:
         chunks = [list(range(i, len(times), n_workers)) for i in range(n_workers)]
-        jobs = [(str(out), seed, flat_ground, parked_cars, street_furniture, times, c) for c in chunks]
+        jobs = [(str(out), seed, flat_ground, parked_cars, street_furniture, times, c, motion_distortion)
+                for c in chunks]
         import multiprocessing as mp
 
         with ProcessPoolExecutor(len(jobs), mp_context=mp.get_context("fork")) as pool:
@@ -424,7 +445,8 @@ def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_g
     imu_cfg = ImuConfig()
     wheel_cfg = WheelEncoderConfig(rate_hz=50.0, ticks_per_revolution=96, wet_interval=(60.0, 68.0))
     gnss_cfg = GnssConfig(outages=((40.0, 52.0),))
-    _write_ground_truth(out, motion, t_end)
+    # a skewed sweep's last columns fire up to half a sweep after its scan time: cover them
+    _write_ground_truth(out, motion, min(t_end + 0.5 / rate, motion.t1) if motion_distortion else t_end)
     _write_imu(out, motion, t_end, seed, imu_cfg)
     _write_wheels(out, motion, CAR_GEOMETRY, t_end, seed, wheel_cfg)
     g = simulate_gnss(motion, gnss_cfg, GNSS_ORIGIN_GARCHING, 0.0, t_end, _rng(seed, 203))
@@ -433,9 +455,10 @@ def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_g
                        _mount(gnss_cfg.lever_arm), gnss_cfg.rate_hz,
                        {"origin": {"lat": GNSS_ORIGIN_GARCHING[0], "lon": GNSS_ORIGIN_GARCHING[1],
                                    "alt": GNSS_ORIGIN_GARCHING[2]}})
+    name = name or ("campus-drive-flat" if flat_ground else "campus-drive")
     _write_yaml(out / "sensors.yaml", {
-        "sequence": "campus-drive-flat" if flat_ground else "campus-drive",
-        "description": SEQUENCES["campus-drive-flat" if flat_ground else "campus-drive"].description,
+        "sequence": name,
+        "description": SEQUENCES[name].description,
         "seed": seed, "frames": frames, "duration_s": t_end,
         "world": {"name": world.name, "flat_ground": flat_ground, "parked_cars": parked_cars,
                   "street_furniture": street_furniture},
@@ -451,7 +474,8 @@ def build_campus_drive(out_dir, frames: int | None = None, seed: int = 0, flat_g
         "extrinsics": {"T_b_lidar": CAR_LIDAR_MOUNT.tolist(), "T_b_imu": np.eye(4).tolist(),
                        "T_b_gnss": _mount(gnss_cfg.lever_arm).tolist(),
                        "T_cam0_lidar": T_CAM0_LIDAR.tolist()},
-        "lidar": _config_dict(LidarConfig(azimuth_steps=CAR_LIDAR_AZIMUTH_STEPS)),
+        "lidar": _config_dict(LidarConfig(azimuth_steps=CAR_LIDAR_AZIMUTH_STEPS,
+                                          motion_distortion=motion_distortion)),
         "imu": _config_dict(imu_cfg), "wheels": _config_dict(wheel_cfg), "gnss": _config_dict(gnss_cfg),
         "gravity": [0.0, 0.0, -9.81],
     })
