@@ -71,6 +71,8 @@ class Case:
     weight: the case's share of the test cell's points (default 1; see :class:`CheckResult`).
     rule: the words of the stub's docstring that state the behaviour this case checks (every
         case with ``raises`` has one; a test holds the docstrings to them).
+    argument: for a case with ``raises``, the name of the argument the exception's message must
+        name (the course's convention: a ValueError says which argument is wrong); None: any message.
     """
 
     description: str
@@ -83,6 +85,7 @@ class Case:
     hint: str | None = None
     weight: float = 1.0
     rule: str | None = None
+    argument: str | None = None
 
 
 @dataclass
@@ -1091,6 +1094,10 @@ def judge(ex: Exercise, case: Case, out: Outcome, name: str) -> str | None:
             return (f"{head}  problem: this input is invalid, so your function should raise "
                     f"{case.raises.__name__}, but it returned {describe(out.value, 160)}")
         if out.error.is_a(case.raises):
+            if case.argument and not re.search(rf"(?<![\w.]){re.escape(case.argument)}(?!\w)", out.error.message):
+                return (f"{head}  problem: right to raise {out.error.type} for this invalid input, but its message "
+                        f"({out.error.message[:160]!r}) does not name the argument `{case.argument}`: say which "
+                        f"argument is wrong and what was expected")
             return None
         return (f"{head}  problem: expected {case.raises.__name__} for this invalid input, but "
                 f"your function raised {out.error.type}: {out.error.message}"
