@@ -32,7 +32,7 @@ JOB_WORDS = {
     "geodesy": ("pymap3d", "geodesy"), "numerical integration": ("integrat",),
     "rigid alignment": ("alignment", "estimateaffine3d", "procrustes"), "robust fitting": ("ransac",),
     "nearest neighbours": ("k-d tree", "ckdtree", "nearest"), "point cloud registration": ("kiss-icp", "open3d"),
-    "voxel filters": ("voxel",), "normals": ("normal",), "camera models": ("projectpoints", "camera"),
+    "voxel filters": ("voxel",), "motion compensation": ("deskew", "motion compensation"), "normals": ("normal",), "camera models": ("projectpoints", "camera"),
     "descriptor matching": ("bfmatcher", "match"), "epipolar geometry": ("findessentialmat", "essential"),
     "pose solvers": ("pnp", "solver", "estimateaffine3d"), "image interpolation": ("remap", "interpolat"),
     "image alignment": ("findtransformecc", "alignment"), "Kalman filters": ("filterpy", "kalman"),

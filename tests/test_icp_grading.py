@@ -1,6 +1,7 @@
 """The m03 exercise registry against independent correct implementations (written differently
 from the references: cdist, a dictionary, Horn's quaternion method, per-point SVD, Gauss-Newton on
-SE(3), np.piecewise), the shortcut guard, and the drift grading of lidar_odometry."""
+SE(3), np.piecewise, scipy's matrix exponential), the shortcut guard, the drift grading of
+lidar_odometry, and the diagnosis of deskewing to the wrong time."""
 
 from __future__ import annotations
 
@@ -125,7 +126,34 @@ def kernel_piecewise(residuals, kernel, k):
     return formulas[kernel]()
 
 
+def deskew_expm(points, times, delta_T, dt, t_ref):
+    """The twist from scipy's matrix logarithm; per point the rotation exp(s ω) from scipy's
+    rotation vectors and the translation as the integral of R(u) v over [0, s] (Gauss-Legendre),
+    not the closed-form left Jacobian."""
+    from scipy.linalg import logm
+    from scipy.spatial.transform import Rotation
+    P, t, D = (np.asarray(a, dtype=float) for a in (points, times, delta_T))
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise ValueError("points: not (N,3)")
+    if t.shape != (len(P),):
+        raise ValueError("times: one per point")
+    if D.shape != (4, 4):
+        raise ValueError("delta_T: not (4,4)")
+    if not dt > 0:
+        raise ValueError("dt: must be > 0")
+    X = np.real(logm(D)) / dt
+    omega = np.array([X[2, 1], X[0, 2], X[1, 0]])
+    v = X[:3, 3]
+    s = t - t_ref
+    nodes, weights = np.polynomial.legendre.leggauss(24)
+    u = 0.5 * (nodes + 1.0)                                     # on [0, 1]
+    along = Rotation.from_rotvec((s[:, None, None] * u[None, :, None] * omega).reshape(-1, 3)).apply(v)
+    trans = s[:, None] * (0.5 * weights[None, :, None] * along.reshape(len(s), len(u), 3)).sum(axis=1)
+    return Rotation.from_rotvec(s[:, None] * omega).apply(P) + trans
+
+
 ALTERNATIVES = [
+    ("m03.deskew_scan", deskew_expm),
     ("m03.nearest_neighbors", nn_cdist),
     ("m03.voxel_downsample", voxel_dict),
     ("m03.icp_point_to_point", icp_horn),
@@ -193,3 +221,47 @@ def test_lidar_odometry_grading_rejects_bad_trajectories():
         check("m03.lidar_odometry", lambda s: gt[None, 1] @ gt, cases="basic")
     ours = lidar_odometry(scans)
     assert segment_drift(gt, ours) <= 1.5 * kiss + 0.1
+
+
+def test_deskew_shortcuts_are_refused():
+    from kiss_icp.preprocess import Preprocessor
+
+    from odolib.deskew import deskew_scan
+
+    def kiss(points, times, delta_T, dt, t_ref):
+        pre = Preprocessor(max_range=1e3, min_range=0.0, deskew=True, max_num_threads=1)
+        t = np.asarray(times, float)
+        return pre.preprocess(np.asarray(points, float), (t - t.min()) / np.ptp(t), delta_T)
+    with pytest.raises(CheckFailed, match="odolib.deskew.deskew_scan"):
+        check("m03.deskew_scan", lambda *a: deskew_scan(*a), cases="basic")
+    with pytest.raises(CheckFailed, match="kiss_icp"):
+        check("m03.deskew_scan", kiss, cases="basic")
+
+
+def _deskew_to(which):
+    def wrong(points, times, delta_T, dt, t_ref):
+        return deskew_expm(points, times, delta_T, dt, which(np.asarray(times, float), t_ref))
+    return wrong
+
+
+@pytest.mark.parametrize("which, words", [
+    (lambda t, r: t.min(), "start of the sweep"), (lambda t, r: t.max(), "end of the sweep"),
+    (lambda t, r: 0.0, "deskewed to time 0"), (lambda t, r: t.mean(), "mean of the times"),
+    (lambda t, r: 0.5 * (t.min() + t.max()), "middle of the sweep"),
+    (lambda t, r: r + 0.0123, "one rigid motion, exp(-0.0123 s · ξ)"),
+])
+def test_deskewing_to_the_wrong_time_is_diagnosed(which, words):
+    with pytest.raises(CheckFailed) as info:
+        for group, seed in (("basic", None), ("hidden", 5)):
+            check("m03.deskew_scan", _deskew_to(which), cases=group, seed=seed, quiet=True)
+    text = str(info.value)
+    assert "probable cause" in text and words in text.split("probable cause:", 1)[1], text
+
+
+def test_a_value_error_must_name_the_argument():
+    def vague(points, times, delta_T, dt, t_ref):
+        if not dt > 0 or np.shape(delta_T) != (4, 4) or np.shape(points)[-1] != 3 or len(times) != len(points):
+            raise ValueError("bad input")
+        return deskew_expm(points, times, delta_T, dt, t_ref)
+    with pytest.raises(CheckFailed, match="does not name the argument `points`"):
+        check("m03.deskew_scan", vague, cases="hidden", seed=5)

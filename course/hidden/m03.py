@@ -3,7 +3,8 @@
 Every case that is not an invalid input draws its inputs from the generator ``rng`` (seeded by
 the grader from the course secret and the student id): the points, and the numbers the case is
 about (voxel sizes and offsets, kernel scales and residuals, turns), which the descriptions
-format. lidar_odometry's cases draw a held-back drive of the course's pool instead.
+format. lidar_odometry's cases draw a held-back drive of the course's pool instead; deskew_scan's
+draw the sweeps, the motions and the reference times.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from odolib.kernels import KERNELS
 from odolib.normals import estimate_normals
 from odolib.shapes import box_surface, outline_2d, random_pose, room_scene
 from odolib.grading.exercises.m03 import (_KERNEL_NAMES, _icp_case, _independent, held_back_drive, lidar_case, _moved, _nn_case, _outlier_points, _p2l_case, _plane, _sphere)
+from odolib.grading.exercises.m03 import (DS_ANY_ORDER, DS_AT_REF, DS_DELTA, DS_DT, DS_POINTS, DS_PURE, DS_SPAN, DS_T_REF,
+                                          DS_TIMES, ds_case, ds_drive, ds_sweep)
 
 #: The words of the stubs' docstrings that state what a case checks (Case.rule).
 LISTS = "a list of lists is fine"
@@ -282,6 +285,74 @@ def _lo_graded_basic(rng):
     return [_drive_case(0, "the visible test, graded on a held-back drive")]
 
 
+def _ds_car(rng, dt: float):
+    """delta_T of a car at 5-20 m/s turning at 0.3-0.9 rad/s either way (with some wobble)."""
+    return ds_drive(rng.uniform(5.0, 20.0), rng.choice([-1.0, 1.0]) * rng.uniform(0.3, 0.9), dt, rng)
+
+
+def _ds_inside(rng, t: np.ndarray) -> float:
+    """A reference time 15-40 % or 60-85 % into the sweep (not its start, middle or end)."""
+    f = rng.uniform(0.15, 0.4) if rng.random() < 0.5 else rng.uniform(0.6, 0.85)
+    return float(t.min() + f * (t.max() - t.min()))
+
+
+def _ds_hidden(rng):
+    cases = []
+    for i, rate in enumerate((10.0, 20.0)):
+        dt = 1.0 / rate
+        p, t = ds_sweep(rng, int(rng.integers(300, 600)), rng.uniform(1.0, 500.0), dt)
+        t_ref = _ds_inside(rng, t)
+        cases.append(ds_case(f"random sweep #{i + 1} at {rate:g} Hz from t = {t.min():.3f} s, t_ref = {t_ref:.4f} s",
+                             p, t, _ds_car(rng, dt), dt, t_ref))
+    dt = float(np.round(rng.uniform(0.5, 2.0), 2))
+    angle = rng.uniform(1.6, 2.6)
+    axis = rng.normal(size=3)
+    turn = g.se3(g.so3_exp(angle * axis / np.linalg.norm(axis)), rng.uniform(-2.0, 2.0, 3))
+    p, t = ds_sweep(rng, 300, rng.uniform(0.0, 50.0), dt)
+    t_ref = _ds_inside(rng, t)
+    cases.append(ds_case(f"a large rotation: delta_T turns by {np.degrees(angle):.0f}° and moves "
+                         f"{np.linalg.norm(turn[:3, 3]):.2f} m in dt = {dt:g} s, a sweep as long, t_ref = {t_ref:.4f} s "
+                         f"(the SE(3) exponential, not rotation and translation apart)", p, t, turn, dt, t_ref))
+    dt = 0.1
+    for share in (rng.uniform(0.3, 0.7), rng.uniform(1.5, 2.5)):
+        p, t = ds_sweep(rng, 300, rng.uniform(1.0, 500.0), share * dt)
+        t_ref = _ds_inside(rng, t)
+        cases.append(ds_case(f"the times span {share * dt:.3f} s, delta_T is the motion over dt = {dt:g} s, "
+                             f"t_ref = {t_ref:.4f} s (no normalisation by the span of the times)",
+                             p, t, _ds_car(rng, dt), dt, t_ref, rule=DS_SPAN))
+    p, t = ds_sweep(rng, 300, rng.uniform(1.0, 500.0), dt)
+    t_ref = float(t.max() + rng.uniform(0.02, 0.08))
+    cases.append(ds_case(f"t_ref = {t_ref:.4f} s, after the sweep ({t.min():.3f} to {t.max():.3f} s): the frame of "
+                         f"the next scan's time", p, t, _ds_car(rng, dt), dt, t_ref, rule=DS_T_REF))
+    p, t = ds_sweep(rng, 300, rng.uniform(1.0, 500.0), dt)
+    order = rng.permutation(len(t))
+    t_ref = _ds_inside(rng, t)
+    cases.append(ds_case(f"times in no particular order (points shuffled with them), t_ref = {t_ref:.4f} s",
+                         p[order], t[order], _ds_car(rng, dt), dt, t_ref, rule=DS_ANY_ORDER))
+    p, t = ds_sweep(rng, 200, rng.uniform(1.0, 500.0), dt)
+    v = rng.uniform(5.0, 25.0) * np.array([1.0, rng.uniform(-0.1, 0.1), rng.uniform(-0.05, 0.05)])
+    t_ref = _ds_inside(rng, t)
+    cases.append(ds_case(f"a pure translation (R = I, θ = 0) at {np.linalg.norm(v):.1f} m/s, t_ref = {t_ref:.4f} s",
+                         p, t, g.se3(np.eye(3), v * dt), dt, t_ref, rule=DS_PURE))
+    p, t = ds_sweep(rng, 200, rng.uniform(1.0, 500.0), dt)
+    k = int(rng.integers(len(t)))
+    cases.append(ds_case(f"t_ref = times[{k}] = {t[k]:.4f} s: point {k} stays where it is",
+                         p, t, _ds_car(rng, dt), dt, float(t[k]), rule=DS_AT_REF))
+    p, t = ds_sweep(rng, 20, 0.0, dt)
+    D = ds_drive(10.0, 0.5, dt)
+    cases += [
+        ds_case("points of shape (N,2) (invalid): ValueError naming points", p[:, :2].copy(), t, D, dt, 0.05,
+                raises=ValueError, rule=DS_POINTS, argument="points"),
+        ds_case("one time fewer than points (invalid): ValueError naming times", p, t[:-1].copy(), D, dt, 0.05,
+                raises=ValueError, rule=DS_TIMES, argument="times"),
+        ds_case("delta_T of shape (3,3) (invalid): ValueError naming delta_T", p, t, D[:3, :3].copy(), dt, 0.05,
+                raises=ValueError, rule=DS_DELTA, argument="delta_T"),
+        ds_case("dt = 0 (invalid): ValueError naming dt", p, t, D, 0.0, 0.05, raises=ValueError, rule=DS_DT,
+                argument="dt"),
+    ]
+    return cases
+
+
 HIDDEN = {
     'm03.nearest_neighbors': {'hidden': _nn_hidden},
     'm03.voxel_downsample': {'hidden': _vd_hidden},
@@ -290,4 +361,5 @@ HIDDEN = {
     'm03.icp_point_to_plane': {'hidden': _p2l_hidden},
     'm03.kernel_weight': {'hidden': _kw_hidden},
     'm03.lidar_odometry': {'hidden': _lo_hidden, GRADED_BASIC: _lo_graded_basic},
+    'm03.deskew_scan': {'hidden': _ds_hidden},
 }

@@ -58,6 +58,7 @@ JOBS: dict[str, tuple[str, ...]] = {
         "kiss_icp", "open3d.pipelines", "small_gicp", "probreg", "pycpd", "simpleicp",
         "trimesh.registration", "cv2.ppf_match_3d",
     ),
+    "motion compensation": ("kiss_icp",),
     "voxel filters": ("kiss_icp", "small_gicp", "open3d.geometry.PointCloud.voxel_down_sample",
                       "open3d.geometry.VoxelGrid", "pcl", "pyntcloud"),
     "normals": ("open3d.geometry.PointCloud.estimate_normals", "small_gicp", "pcl", "pyntcloud",

@@ -1,5 +1,5 @@
 """Exercises of module m03_icp: correspondence search, voxel sub-sampling, point-to-point and
-point-to-plane ICP, normals, robust kernels and a LiDAR odometry graded against KISS-ICP.
+point-to-plane ICP, normals, robust kernels, a LiDAR odometry graded against KISS-ICP, and deskewing.
 
 The conventions the exercises state (and the references implement):
 
@@ -19,6 +19,8 @@ The conventions the exercises state (and the references implement):
   :mod:`odolib.kernels`).
 * ``lidar_odometry(scans)``: poses ``T_0_k`` (N,4,4) of every scan in the first scan's frame,
   graded by its drift on simulator sub-sequences against KISS-ICP's on the same scans.
+* ``deskew_scan(points, times, delta_T, dt, t_ref)``: ``p_i* = exp((t_i - t_ref) log(delta_T) / dt) p_i``,
+  the points in the sensor frame at the stated reference time t_ref (:func:`odolib.deskew.deskew_scan`).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from scipy.spatial import cKDTree
 
 from ... import geometry as g
 from ...correspondences import nearest_neighbors
+from ...deskew import deskew_scan
 from ...icp import icp_point_to_plane, icp_point_to_point
 from ...kernels import KERNELS, kernel_loss, kernel_weight
 from ...normals import estimate_normals
@@ -41,7 +44,8 @@ from ..policy import policy
 
 #: The reference modules of scan registration (odolib.geometry and odolib.alignment stay allowed).
 REFERENCE = ["odolib.icp", "odolib.correspondences", "odolib.normals", "odolib.kernels", "odolib.sampling",
-             "odolib.voxel_map", "odolib.lidar_odometry", "odolib.adaptive_threshold", "odolib.direct"]
+             "odolib.voxel_map", "odolib.lidar_odometry", "odolib.adaptive_threshold", "odolib.direct",
+             "odolib.deskew"]
 
 
 # ============================================================================================
@@ -1041,4 +1045,239 @@ register(Exercise(
     mistakes=[],
     policy=policy(modules=REFERENCE, jobs=["point cloud registration", "voxel filters"]),
     time_limit=120.0,
+))
+
+
+# ============================================================================================
+# deskew_scan: motion compensation of a sweep to a stated reference time
+# ============================================================================================
+
+#: The words of the stub's docstring that state the behaviours some cases check (Case.rule).
+DS_ANY_ORDER = "in any order"
+DS_SPAN = "their span need not equal dt"
+DS_T_REF = "inside the sweep or not"
+DS_PURE = "a pure translation, R = I, is fine"
+DS_AT_REF = "a point with t_i = t_ref stays as it is"
+DS_POINTS = "points is not (N,3)"
+DS_TIMES = "times does not hold one time per point"
+DS_DELTA = "delta_T is not (4,4)"
+DS_DT = "dt <= 0"
+
+
+def _ds_rows(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R, J) (N,3,3) of the rotation vectors ``phi`` (N,3): Rodrigues and the left Jacobian of
+    SO(3), with their Taylor series near 0 (the mistake models' own exponential)."""
+    theta = np.linalg.norm(phi, axis=1)
+    small = theta < 1e-6
+    th = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(th) / th)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(th)) / th**2)
+    c = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (th - np.sin(th)) / th**3)
+    K = np.zeros((len(phi), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -phi[:, 2], phi[:, 1], -phi[:, 0]
+    K = K - K.transpose(0, 2, 1)
+    K2 = K @ K
+    eye = np.eye(3)
+    return (eye + a[:, None, None] * K + b[:, None, None] * K2,
+            eye + b[:, None, None] * K + c[:, None, None] * K2)
+
+
+def _ds_parts(points, times, delta_T, dt, t_ref):
+    """P (N,3), s = t_i - t_ref (N,), the twist (v, w) per second, delta_T's (R, t)."""
+    P = np.asarray(points, dtype=float)
+    s = np.asarray(times, dtype=float) - float(t_ref)
+    D = np.asarray(delta_T, dtype=float)
+    xi = g.se3_log(D) / float(dt)
+    return P, s, xi[:3], xi[3:], D
+
+
+def _ds_variant(points, times, delta_T, dt, t_ref, how: str):
+    """deskew_scan with one slip ``how`` (the mistake models that the reference cannot express
+    with changed arguments)."""
+    deskew_scan(points, times, delta_T, dt, t_ref)              # the same ValueErrors as the reference
+    P, s, v, w, D = _ds_parts(points, times, delta_T, dt, t_ref)
+    R, J = _ds_rows(s[:, None] * w)
+    rotated = np.einsum("nij,nj->ni", R, P)
+    moved = np.einsum("nij,nj->ni", J, s[:, None] * v)          # the translation of exp(s xi)
+    if how == "rotation only":
+        return rotated
+    if how == "translation only":
+        return P + moved
+    if how == "decoupled":                                      # LOAM: rotation and translation apart
+        return rotated + (s / float(dt))[:, None] * D[:3, 3]
+    if how == "no jacobian":                                    # t(s) = s v
+        return rotated + s[:, None] * v
+    if how == "transposed":                                     # R(s)^T p + t(s)
+        return np.einsum("nji,nj->ni", R, P) + moved
+    if how == "whole delta":                                    # the whole delta_T for every point
+        return P @ D[:3, :3].T + D[:3, 3]
+    raise ValueError(how)
+
+
+def _ds_span(points, times, delta_T, dt, t_ref, end=False):
+    """KISS-ICP's normalisation: times mapped to [0, 1] by their own min and max, the motion
+    over them taken to be delta_T (its log not divided by dt); ``end``: deskewed to s = 1."""
+    t = np.asarray(times, dtype=float)
+    lo, span = t.min(), t.max() - t.min()
+    return deskew_scan(points, (t - lo) / span, delta_T, 1.0, 1.0 if end else (float(t_ref) - lo) / span)
+
+
+def _ds_rigid(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, float]:
+    """The rigid motion T (4,4) with B ~ A R^T + t (Kabsch) and the largest residual [m]."""
+    ma, mb = A.mean(axis=0), B.mean(axis=0)
+    U, _, Vt = np.linalg.svd((B - mb).T @ (A - ma))
+    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    T = g.se3(R, mb - R @ ma)
+    return T, float(np.abs(A @ R.T + T[:3, 3] - B).max())
+
+
+def _ds_other_time(got, exp, case) -> str | None:
+    """The expected points all moved by one rigid motion exp(c xi): deskewed to the time
+    t_ref - c instead of t_ref (which one, in words)."""
+    try:
+        G, E = np.asarray(got, dtype=float), np.asarray(exp, dtype=float)
+        points, times, delta_T, dt, t_ref = case.args[:5]
+    except (TypeError, ValueError):
+        return None
+    if G.shape != E.shape or G.ndim != 2 or len(G) < 3 or not np.all(np.isfinite(G)):
+        return None
+    A, resid = _ds_rigid(E, G)
+    if resid > 1e-6 + 1e-9 * np.abs(E).max():
+        return None
+    a = g.se3_log(A)
+    xi = g.se3_log(np.asarray(delta_T, dtype=float)) / float(dt)
+    c = float(a @ xi / (xi @ xi))
+    if np.linalg.norm(a - c * xi) > 1e-6 * (1.0 + np.linalg.norm(a)) or abs(c) < 1e-9:
+        return None
+    t = np.asarray(times, dtype=float)
+    wrong = float(t_ref) - c
+    names = [(t.min(), "the start of the sweep, min(times)"), (t.max(), "the end of the sweep, max(times)"),
+             (float(t[0]), "times[0], the first entry of times (which is not the earliest: times are not sorted)"),
+             (float(t[-1]), "times[-1], the last entry of times (which is not the latest: times are not sorted)"),
+             (t.mean(), "the mean of the times"), (0.5 * (t.min() + t.max()), "the middle of the sweep"),
+             (0.0, "t = 0"), (float(t_ref) + float(dt), "t_ref + dt"), (float(t_ref) - float(dt), "t_ref - dt")]
+    which = next((words for value, words in names if abs(value - wrong) <= 1e-6 * (1.0 + abs(value))), None)
+    return (f"your points are the expected ones all moved by one rigid motion, exp({c:.6g} s · ξ): they are in the "
+            f"sensor frame at t = {wrong:.6g} s" + (f" ({which})" if which else "") + f", not at t_ref = "
+            f"{float(t_ref):.6g} s. The offset of point i is t_i − t_ref, with the t_ref passed in")
+
+
+def _ds_unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v)
+
+
+def ds_sweep(rng, n: int, t0: float, duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """A spinning LiDAR's sweep: n points at 3-40 m, elevations -15..15°, each column's firing
+    time t0 + duration (azimuth + π) / 2π, sorted by time: (points (n,3) [m], times (n,) [s])."""
+    az = np.sort(rng.uniform(-np.pi, np.pi, n))
+    el = np.radians(rng.uniform(-15.0, 15.0, n))
+    r = rng.uniform(3.0, 40.0, n)
+    points = r[:, None] * np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    return points, t0 + duration * (az + np.pi) / (2.0 * np.pi)
+
+
+def ds_drive(speed: float, yaw_rate: float, dt: float, rng=None) -> np.ndarray:
+    """delta_T (4,4) of a car at ``speed`` [m/s] and ``yaw_rate`` [rad/s] over ``dt`` [s] (with
+    ``rng``: a little side slip, heave, roll and pitch rate too)."""
+    wobble = np.zeros(4) if rng is None else rng.normal(0.0, [0.3, 0.1, 0.05, 0.05])
+    xi = np.array([speed, wobble[0], wobble[1], wobble[2], wobble[3], yaw_rate])
+    return g.se3_exp(xi * dt)
+
+
+def ds_case(description: str, points, times, delta_T, dt: float, t_ref: float, **extra) -> Case:
+    return Case(description, (points, times, delta_T, float(dt), float(t_ref)), **extra)
+
+
+def _ds_basic(rng):
+    four = np.array([[10.0, 0.0, 0.0], [0.0, 10.0, 0.0], [-10.0, 0.0, 0.0], [0.0, -10.0, 0.0]])
+    forward = g.se3(np.eye(3), [1.0, 0.0, 0.0])
+    points, times = ds_sweep(rng, 300, 12.0, 0.1)
+    car = ds_drive(10.0, 0.5, 0.1)
+    turn = g.se3(g.so3_exp(np.radians(120.0) * _ds_unit([0.3, -0.2, 1.0])), [2.0, 1.0, 0.5])
+    big, big_times = ds_sweep(rng, 200, 3.0, 1.0)
+    half, half_times = ds_sweep(rng, 200, 40.0, 0.05)
+    return [
+        ds_case("hand-checkable: a pure translation of 1 m along x in dt = 0.1 s (10 m/s), four points fired at "
+                "t = 2.0, 2.01, 2.05, 2.08 s, t_ref = 2.05 s: point i moves by (t_i − t_ref) · 10 m/s along x "
+                "(by −0.5, −0.4, 0 and +0.3 m)", four, np.array([2.0, 2.01, 2.05, 2.08]), forward, 0.1, 2.05),
+        ds_case("a 10 Hz sweep of 300 points from t = 12.0 s to 12.1 s, the car at 10 m/s turning at 0.5 rad/s "
+                "(delta_T over dt = 0.1 s), deskewed to the end of the sweep (t_ref = 12.1 s, KISS-ICP's choice)",
+                points, times, car, 0.1, 12.1),
+        ds_case("the same sweep deskewed to t_ref = 12.03 s (30 % into the sweep: neither its start, middle nor end)",
+                points, times, car, 0.1, 12.03),
+        ds_case("a sharp turn: delta_T turns by 120° about a tilted axis and moves 2.3 m in dt = 1 s, a 1 s sweep "
+                "from t = 3 s, t_ref = 3.25 s (rotation and translation move together: the SE(3) exponential)",
+                big, big_times, turn, 1.0, 3.25),
+        ds_case("half a sweep: the times span 0.05 s (t = 40.0 to 40.05 s), delta_T is the motion over dt = 0.1 s, "
+                "t_ref = 40.02 s", half, half_times, ds_drive(12.0, -0.6, 0.1), 0.1, 40.02, rule=DS_SPAN),
+    ]
+
+
+def _ds_reference(points, times, delta_T, dt, t_ref):
+    return deskew_scan(points, times, delta_T, dt, t_ref)
+
+
+register(Exercise(
+    id="m03.deskew_scan", function="deskew_scan", reference=_ds_reference,
+    signature="deskew_scan(points, times, delta_T, dt, t_ref) -> (N,3)",
+    groups={"basic": _ds_basic},
+    compare=lambda got, exp: compare_arrays(got, exp, atol=1e-6, rtol=1e-9),
+    mistakes=[
+        Mistake("the points are deskewed to the start of the sweep (min(times)), not to t_ref: the offset of point "
+                "i is t_i − t_ref, with the t_ref passed in (the output is in the sensor frame at t_ref).",
+                wrong=lambda p, t, D, dt, t_ref: deskew_scan(p, t, D, dt, float(np.min(t)))),
+        Mistake("the points are deskewed to the end of the sweep (max(times), KISS-ICP's choice), not to t_ref: "
+                "the offset of point i is t_i − t_ref, with the t_ref passed in.",
+                wrong=lambda p, t, D, dt, t_ref: deskew_scan(p, t, D, dt, float(np.max(t)))),
+        Mistake("the times are used as they are (exp(t_i ξ) instead of exp((t_i − t_ref) ξ)): the points are "
+                "deskewed to time 0, not to t_ref; subtract t_ref from every time.",
+                wrong=lambda p, t, D, dt, t_ref: deskew_scan(p, t, D, dt, 0.0)),
+        Mistake("the points are deskewed to the mean of the times, not to t_ref: the offset of point i is "
+                "t_i − t_ref, with the t_ref passed in.",
+                wrong=lambda p, t, D, dt, t_ref: deskew_scan(p, t, D, dt, float(np.mean(t)))),
+        Mistake("the points are deskewed to the middle of the sweep ((min + max) / 2 of the times), not to t_ref: "
+                "the offset of point i is t_i − t_ref, with the t_ref passed in.",
+                wrong=lambda p, t, D, dt, t_ref: deskew_scan(p, t, D, dt, 0.5 * float(np.min(t) + np.max(t)))),
+        Mistake("the motion goes the wrong way: your points are moved by exp(−(t_i − t_ref) ξ), the inverse of "
+                "exp((t_i − t_ref) ξ) -- the sign of t_i − t_ref is flipped, or the inverse transform "
+                "Rᵀ (p − t) is applied -- so the distortion is doubled instead of removed. The point seen at t_i "
+                "is at T(t_ref)⁻¹ T(t_i) p_i = exp((t_i − t_ref) ξ) p_i in the frame at t_ref.",
+                wrong=lambda p, t, D, dt, t_ref: deskew_scan(p, 2.0 * t_ref - np.asarray(t, float), D, dt, t_ref)),
+        Mistake("the twist is not divided by dt: ξ = log(delta_T) / dt is the velocity per second (delta_T is "
+                "the motion over dt seconds, the times are in seconds).",
+                wrong=lambda p, t, D, dt, t_ref: deskew_scan(p, t, D, 1.0, t_ref)),
+        Mistake("the twist is multiplied by dt instead of divided by it: ξ = log(delta_T) / dt.",
+                wrong=lambda p, t, D, dt, t_ref: deskew_scan(p, t, D, 1.0 / dt, t_ref)),
+        Mistake("the times are normalised by their own span ((t_i − min) / (max − min), as KISS-ICP does) and "
+                "delta_T is taken as the motion over that span: here delta_T is the motion over dt, which need "
+                "not be the span of the times; use (t_i − t_ref) in seconds and ξ = log(delta_T) / dt.",
+                wrong=_ds_span),
+        Mistake("the times are normalised by their own span and the points deskewed to its end (KISS-ICP's "
+                "exp((s_i − 1) log(delta_T))): here delta_T is the motion over dt, which need not be the span of "
+                "the times, and the output is in the frame at t_ref; use exp((t_i − t_ref) log(delta_T) / dt).",
+                wrong=lambda p, t, D, dt, t_ref: _ds_span(p, t, D, dt, t_ref, end=True)),
+        Mistake("only the rotation of exp((t_i − t_ref) ξ) is applied: the sensor also translates during the "
+                "sweep, p* = R(s) p + t(s).",
+                wrong=lambda p, t, D, dt, t_ref: _ds_variant(p, t, D, dt, t_ref, "rotation only")),
+        Mistake("only the translation of exp((t_i − t_ref) ξ) is applied: the sensor also turns during the "
+                "sweep, so the points must be rotated too, p* = R(s) p + t(s).",
+                wrong=lambda p, t, D, dt, t_ref: _ds_variant(p, t, D, dt, t_ref, "translation only")),
+        Mistake("rotation and translation are interpolated separately (the rotation by exp(s ω), the translation "
+                "as the fraction s / dt of delta_T's, as LOAM does): under a constant twist the translation of "
+                "exp(s ξ) is J(s ω) s v, which differs from (s / dt) t when the sensor turns; use the SE(3) "
+                "exponential of s ξ.",
+                wrong=lambda p, t, D, dt, t_ref: _ds_variant(p, t, D, dt, t_ref, "decoupled")),
+        Mistake("the translation is s v, without the left Jacobian: the translation of exp(s ξ) is J(s ω) s v "
+                "with J = I + (1 − cos θ)/θ² [φ]× + (θ − sin θ)/θ³ [φ]×², φ = s ω.",
+                wrong=lambda p, t, D, dt, t_ref: _ds_variant(p, t, D, dt, t_ref, "no jacobian")),
+        Mistake("the rotation is applied transposed (R(s)ᵀ p + t(s)): p* = R(s) p + t(s), in numpy "
+                "with row points p @ R.T.", wrong=lambda p, t, D, dt, t_ref: _ds_variant(p, t, D, dt, t_ref, "transposed")),
+        Mistake("the whole delta_T is applied to every point: each point needs its own share of the motion, "
+                "exp((t_i − t_ref) ξ) with ξ = log(delta_T) / dt.",
+                wrong=lambda p, t, D, dt, t_ref: _ds_variant(p, t, D, dt, t_ref, "whole delta")),
+        Mistake("(deskewed to another time)", detect=_ds_other_time),
+    ],
+    policy=policy(modules=REFERENCE, jobs=["motion compensation"]),
+    time_limit=20.0,
 ))
