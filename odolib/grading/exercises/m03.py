@@ -26,6 +26,7 @@ The conventions the exercises state (and the references implement):
 from __future__ import annotations
 
 import functools
+import itertools
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -1162,6 +1163,46 @@ def _ds_other_time(got, exp, case) -> str | None:
             f"{float(t_ref):.6g} s. The offset of point i is t_i − t_ref, with the t_ref passed in")
 
 
+def _ds_other_twist(got, exp, case) -> str | None:
+    """Points that are exactly exp(s_i ξ') p_i for a constant twist ξ' other than
+    log(delta_T) / dt (fitted by least squares): the logarithm of delta_T is wrong (which part)."""
+    from scipy.optimize import least_squares
+    try:
+        G = np.asarray(got, dtype=float)
+        points, times, delta_T, dt, t_ref = case.args[:5]
+        P = np.asarray(points, dtype=float)
+        s = np.asarray(times, dtype=float) - float(t_ref)
+        xi = g.se3_log(np.asarray(delta_T, dtype=float)) / float(dt)
+    except (TypeError, ValueError):
+        return None
+    if G.shape != P.shape or len(P) < 6 or not np.all(np.isfinite(G)) or np.ptp(s) == 0:
+        return None
+
+    def residuals(x):
+        R, J = _ds_rows(s[:, None] * x[3:])
+        return (np.einsum("nij,nj->ni", R, P) + np.einsum("nij,nj->ni", J, s[:, None] * x[:3]) - G).ravel()
+
+    tol = 1e-6 + 1e-9 * np.abs(G).max()
+    for signs in itertools.product((1.0, -1.0), repeat=3):
+        fit = least_squares(residuals, np.concatenate([xi[:3], np.array(signs) * xi[3:]]), method="lm",
+                            xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=600)
+        if np.abs(fit.fun).max() <= tol:
+            break
+    else:
+        return None
+    x = fit.x
+    fmt = lambda a: np.array2string(a, precision=4, suppress_small=True)
+    rot_ok = np.allclose(x[3:], xi[3:], atol=1e-6, rtol=1e-6)
+    part = ("ω is right, v is not: check ρ = J(φ)⁻¹ t of the logarithm (J the left Jacobian at φ = log R)"
+            if rot_ok else "ω is wrong: check the rotation vector of the logarithm, φ = θ / (2 sin θ) · "
+            "(R − Rᵀ)^∨ with (R − Rᵀ)^∨ = (R[2,1] − R[1,2], R[0,2] − R[2,0], R[1,0] − R[0,1]) and θ = "
+            "atan2(|(R − Rᵀ)^∨| / 2, (tr R − 1) / 2), the division by dt, and the entries and signs of the "
+            "cross-product matrix [φ]×")
+    return (f"your points are exactly exp((t_i − t_ref) ξ') p_i for a constant twist, but another one: ξ' = (v "
+            f"{fmt(x[:3])} m/s, ω {fmt(x[3:])} rad/s) instead of ξ = log(delta_T) / dt = (v {fmt(xi[:3])}, ω "
+            f"{fmt(xi[3:])}); {part}")
+
+
 def _ds_unit(v) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     return v / np.linalg.norm(v)
@@ -1277,6 +1318,7 @@ register(Exercise(
                 "exp((t_i − t_ref) ξ) with ξ = log(delta_T) / dt.",
                 wrong=lambda p, t, D, dt, t_ref: _ds_variant(p, t, D, dt, t_ref, "whole delta")),
         Mistake("(deskewed to another time)", detect=_ds_other_time),
+        Mistake("(another twist)", detect=_ds_other_twist),
     ],
     policy=policy(modules=REFERENCE, jobs=["motion compensation"]),
     time_limit=20.0,
