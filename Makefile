@@ -27,7 +27,7 @@ help:
 	@echo "make lab        open JupyterLab on the course (sets up .venv on first use)"
 	@echo "make test       run every test: library, data, notebooks, nbgrader pipeline"
 	@echo "make data       generate the simulator's named sequences into ODOLIB_DATA (make test does it first)"
-	@echo "make results    LiDAR odometry runs by odolib and KISS-ICP: the campus-drive loop, campus-drive-skewed (cached; m03, book)"
+	@echo "make results    LiDAR odometry runs by odolib and KISS-ICP: the campus-drive loop, campus-drive-skewed, tunnel-drive (cached; m03, book)"
 	@echo "make test-fast  the tests that execute no notebook (a quick check while editing)"
 	@echo "make book       build the self-study book into _build/html (reuses the lecture runs of make test)"
 	@echo "make book-serve serve the built book on http://127.0.0.1:8000 (BOOK_PORT=...)"
@@ -61,12 +61,14 @@ data: setup
 	@$(BIN)/python -m odolib.autograde.warm
 
 # The whole 536 m campus-drive loop through odolib's LiDAR odometry and through KISS-ICP, and the
-# 40 s of campus-drive-skewed through both with and without deskewing, $(JOBS) at a time, cached
+# 40 s of campus-drive-skewed through both with and without deskewing, and tunnel-drive through
+# both, $(JOBS) at a time, cached
 # in $(ODOLIB_DATA)/.results (several minutes on first use, then instant): the m03 lecture and the
 # book show them, and tests check m03's drift goals on them.
 results: data
 	@printf '%s\n' "campus-drive odolib" "campus-drive kiss-icp" "campus-drive-skewed odolib" \
 	  "campus-drive-skewed odolib-deskew" "campus-drive-skewed kiss-icp" "campus-drive-skewed kiss-icp-deskew" \
+	  "tunnel-drive odolib" "tunnel-drive kiss-icp" \
 	  | xargs -P $(JOBS) -L 1 sh -c '"$(BIN)/odolib" lidar "$$0" --method "$$1"'
 
 test: setup data results

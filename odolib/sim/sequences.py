@@ -23,6 +23,11 @@ name                     content
                          point is in the sensor frame at its own firing time, as a real spinning
                          LiDAR reports it; ``velodyne_times/NNNNNN.bin`` holds each point's time
                          (float32 seconds after the scan time in ``times.txt``)
+``tunnel-drive``         the campus car's LiDAR through a straight 200 m tunnel (a 10 m x 6 m
+                         bore with smooth walls and a flat ceiling, the road with 6 cm relief;
+                         buildings, trees and poles outside), 300 m in 33 s from rest, slowing
+                         from 12.5 to 6 m/s inside: registration can hardly observe the motion
+                         along the tunnel (ground truth and LiDAR only; ``odolib.sim.tunnel``)
 ``lab-robot``            a differential-drive robot for 120 s in a 10 m x 10 m lab: wheel encoders
                          100 Hz, IMU 200 Hz, magnetometer 50 Hz, RGB-D camera 10 Hz at 320 x 240
                          (TUM RGB-D layout in ``rgbd/``), ground truth 200 Hz; no GNSS indoors
@@ -107,6 +112,9 @@ SEQUENCES = MappingProxyType({s.name: s for s in (
                  "fires at its own time within the sweep (per-point times in velodyne_times/)",
                  kwargs=(("motion_distortion", True), ("duration", 40.0),
                          ("name", "campus-drive-skewed"))),
+    SequenceSpec("tunnel-drive", "odolib.sim.tunnel:build_tunnel_drive",
+                 "the car through a straight 200 m tunnel (smooth walls, flat ceiling, 6 cm road relief), "
+                 "slowing down inside it: LiDAR 10 Hz (KITTI) and ground truth; degenerate registration"),
     SequenceSpec("lab-robot", "odolib.sim.sequences:build_lab_robot",
                  "differential-drive robot, 120 s in a 10 m x 10 m lab: wheels, IMU, "
                  "magnetometer, RGB-D 10 Hz 320x240 (TUM), ground truth; no GNSS"),
