@@ -29,7 +29,7 @@ import numpy as np
 
 from .validation import as_points
 
-__all__ = ["point_to_plane_hessian", "Degeneracy", "degeneracy"]
+__all__ = ["point_to_plane_hessian", "Degeneracy", "degeneracy", "registration_covariance"]
 
 
 def point_to_plane_hessian(points, normals) -> np.ndarray:
@@ -89,3 +89,32 @@ def degeneracy(H, count: int) -> Degeneracy:
     wt, Vt = np.linalg.eigh(H[:3, :3] / count)
     wr, Vr = np.linalg.eigh(H[3:, 3:] / count)
     return Degeneracy(wt, Vt, wr, Vr, int(count))
+
+
+def registration_covariance(H, count: int, sigma: float, threshold: float = 0.01,
+                            blind_std: float = 1.0) -> np.ndarray:
+    """(6,6) covariance of a registration's twist ``[rho, phi]`` to hand to a filter:
+    ``sigma^2 H^-1`` on the well-constrained translations, and a standard deviation of
+    ``blind_std`` [m] along every translation direction whose eigenvalue of ``H_tt / count`` is
+    below ``threshold`` (see :meth:`Degeneracy.is_degenerate`).
+
+    ``sigma^2 H^-1`` counts only the range noise ``sigma`` [m]: along a blind direction the error
+    comes from the initial guess and the sampling instead, and is far larger (measured in
+    ``lectures/m03_icp_motion.ipynb``), so the variance there is replaced rather than trusted.
+    The rotation block and the cross terms of the constrained directions are kept; the blind
+    directions are decoupled from everything else.
+    """
+    d = degeneracy(H, count)
+    if not (np.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"sigma: expected a positive range noise [m], got {sigma!r}")
+    if not (np.isfinite(blind_std) and blind_std > 0):
+        raise ValueError(f"blind_std: expected a positive standard deviation [m], got {blind_std!r}")
+    H = np.asarray(H, dtype=float)
+    weak = d.translation_directions[:, d.translation_eigenvalues < threshold]      # (3,k)
+    B = np.zeros((6, weak.shape[1]))
+    B[:3] = weak
+    Q = np.eye(6) - B @ B.T                          # projector onto the observable subspace
+    # the pseudo-inverse of H restricted to that subspace, plus the blind variance along B
+    Hq = Q @ H @ Q + B @ B.T                         # invertible: B B^T fills the blind block
+    C = sigma**2 * (np.linalg.inv(Hq) - B @ B.T)     # = sigma^2 (Q H Q)^+ on the subspace
+    return Q @ C @ Q + blind_std**2 * (B @ B.T)

@@ -90,3 +90,29 @@ def test_tunnel_drive_is_degenerate_only_inside_the_tunnel():
     assert out["inside"].translation_eigenvalues[0] < 0.1 * out["open"].translation_eigenvalues[0]
     assert out["inside"].is_degenerate() and not out["open"].is_degenerate()
     assert abs(out["inside"].weakest_translation[0]) > 0.99                 # along the tunnel (x)
+
+
+def test_registration_covariance_replaces_the_blind_direction():
+    from odolib.degeneracy import registration_covariance
+
+    rng = np.random.default_rng(3)
+    walls = [_plane(300, [0, 1, 0], 5.0, rng), _plane(300, [0, -1, 0], 5.0, rng), _plane(300, [0, 0, 1], -1.7, rng),
+             _plane(300, [0, 0, -1], 4.0, rng)]
+    P = np.vstack([w[0] for w in walls]); n = np.vstack([w[1] for w in walls])
+    H = point_to_plane_hessian(P, n) + 1e-9 * np.eye(6)       # a corridor: x is blind
+    C = registration_covariance(H, len(P), sigma=0.015, blind_std=2.0)
+    np.testing.assert_allclose(C, C.T, atol=1e-15)
+    assert C[0, 0] == pytest.approx(4.0) and np.allclose(C[0, 1:], 0.0)
+    assert np.all(np.linalg.eigvalsh(C) > 0)
+    # off the blind direction it is sigma^2 H^-1 of the constrained problem
+    keep = [1, 2, 3, 4, 5]
+    np.testing.assert_allclose(C[np.ix_(keep, keep)], 0.015**2 * np.linalg.inv(H[np.ix_(keep, keep)]), rtol=1e-6)
+    # nothing blind: exactly sigma^2 H^-1
+    end_wall = _plane(300, [-1, 0, 0], 20.0, rng)
+    H2 = point_to_plane_hessian(np.vstack([P, end_wall[0]]), np.vstack([n, end_wall[1]]))
+    np.testing.assert_allclose(registration_covariance(H2, len(P) + 300, 0.015), 0.015**2 * np.linalg.inv(H2),
+                               rtol=1e-9, atol=1e-15)
+    with pytest.raises(ValueError, match="sigma"):
+        registration_covariance(H2, 10, 0.0)
+    with pytest.raises(ValueError, match="blind_std"):
+        registration_covariance(H2, 10, 0.01, blind_std=-1.0)
