@@ -218,12 +218,16 @@ class HeadingStream:
 class RelativeStream:
     """Relative-pose measurements between frames: ``t`` (N,) frame times [s]; ``increments``
     (N−1,3) body motion from frame k to k+1 [Δx, Δy, Δθ]; ``valid`` (N−1,) which increments
-    to use (e.g. not the VO's constant-velocity fallbacks)."""
+    to use (e.g. not the VO's constant-velocity fallbacks); ``covariances`` (N−1,3,3) each
+    increment's own covariance [m², m², rad²] (e.g. a registration's, large along a degenerate
+    direction: ``odolib.degeneracy.registration_covariance``), or None for the fixed ``vo_sigma``
+    of :func:`measurement_events`."""
 
     t: np.ndarray
     increments: np.ndarray
     valid: np.ndarray | None = None
     name: str = "vo"
+    covariances: np.ndarray | None = None
 
 
 @dataclass(frozen=True, order=True)
@@ -247,7 +251,9 @@ def measurement_events(gnss=None, gnss_sigma: float | None = None, headings: Hea
     headings: a :class:`HeadingStream` or None; heading_sigma [rad];
     vo: a :class:`RelativeStream` or None: a "vo-start" event at its first frame (clone the
     pose), then one "vo" event per valid increment, at the time of the later frame (an invalid
-    increment restarts the chain with a new clone); vo_sigma: (3,) [m, m, rad].
+    increment restarts the chain with a new clone); vo_sigma: (3,) [m, m, rad], used for every
+    increment unless the stream carries its own ``covariances`` (each symmetric and positive
+    definite; a ValueError names the first that is not).
     """
     events: list[Measurement] = []
     if gnss is not None:
@@ -264,10 +270,16 @@ def measurement_events(gnss=None, gnss_sigma: float | None = None, headings: Hea
         inc = as_array("vo.increments", vo.increments, shape=(len(vt) - 1, 3))
         ok = np.ones(len(inc), bool) if vo.valid is None else np.asarray(vo.valid, bool)
         Rv = np.diag(np.asarray(vo_sigma, float) ** 2)
+        Rk = None
+        if vo.covariances is not None:
+            Rk = as_array("vo.covariances", vo.covariances, shape=(len(inc), 3, 3))
+            for k, C in enumerate(Rk):
+                if np.abs(C - C.T).max() > 1e-12 * max(1.0, np.abs(C).max()) or np.linalg.eigvalsh(C).min() <= 0:
+                    raise ValueError(f"vo.covariances: entry {k} is not symmetric positive definite")
         events.append(Measurement(float(vt[0]), "vo-start", np.zeros(3), Rv))
         for k in range(len(inc)):
             kind = "vo" if ok[k] else "vo-start"
-            events.append(Measurement(float(vt[k + 1]), kind, inc[k], Rv))
+            events.append(Measurement(float(vt[k + 1]), kind, inc[k], Rv if Rk is None else Rk[k]))
     events.sort(key=lambda e: (e.t, e.kind))
     return events
 

@@ -332,3 +332,37 @@ def test_absolute_errors_recover_known_offsets():
     np.testing.assert_allclose(e["yaw"], -0.05, atol=1e-9)
     with pytest.raises(ValueError, match="t"):
         absolute_errors(gt, [11.0], [[0.0, 0.0]])
+
+
+def test_relative_increments_with_their_own_covariances():
+    """Per-increment covariances: equal to the fixed vo_sigma they change nothing; an increment
+    that is wrong along x but says so (a large variance along x, as a registration in a tunnel
+    should) is followed sideways and ignored along x."""
+    run = simulate_drive(31)
+    t_c = run.wheels.t[::5]
+    truth = run.true_states(t_c)
+    inc = []
+    for a, b in zip(truth[:-1], truth[1:]):
+        c, s = np.cos(a[2]), np.sin(a[2])
+        d = b[:2] - a[:2]
+        inc.append([c * d[0] + s * d[1], -s * d[0] + c * d[1], b[2] - a[2]])
+    inc = np.array(inc)
+    sig = (0.01, 0.01, 0.002)
+    cfg = FusionConfig(gnss=False, vo_sigma=sig, vo_gate=None)      # no gate: the covariance alone decides
+    fixed = ekf_fusion(run, run.pose0(), cfg, vo=RelativeStream(t_c, inc))
+    same = ekf_fusion(run, run.pose0(), cfg,
+                      vo=RelativeStream(t_c, inc, covariances=np.tile(np.diag(np.square(sig)), (len(inc), 1, 1))))
+    np.testing.assert_allclose(same.x, fixed.x, atol=1e-12)
+    stalled = inc.copy()
+    stalled[:, 0] = 0.0                                              # "no motion" along x, as in a tunnel
+    trusted = ekf_fusion(run, run.pose0(), cfg, vo=RelativeStream(t_c, stalled))
+    C = np.tile(np.diag(np.square(sig)), (len(inc), 1, 1))
+    C[:, 0, 0] = 100.0
+    told = ekf_fusion(run, run.pose0(), cfg, vo=RelativeStream(t_c, stalled, covariances=C))
+    dead = ekf_fusion(run, run.pose0(), FusionConfig(gnss=False))
+    err = lambda r: np.abs(_errors(run, r)[:, :2]).mean()
+    print(f"mean position error: trusted {err(trusted):.2f} m, told {err(told):.2f} m, wheels alone {err(dead):.2f} m")
+    assert err(told) < 0.5 * err(trusted) and err(told) <= 1.05 * err(dead)
+    with pytest.raises(ValueError, match="vo.covariances"):
+        bad = C.copy(); bad[3] = -np.eye(3)
+        measurement_events(vo=RelativeStream(t_c, stalled, covariances=bad))
