@@ -29,17 +29,6 @@ import time
 import numpy as np
 
 
-def exact(seq, k, t_ref):
-    """Scan k's points in the sensor frame at t_ref, from the exact pose of every column."""
-    from odolib.geometry import invert_pose
-    from odolib.lidar_odometry import lidar_poses_at
-
-    P, ts = seq.lidar.points(k), seq.lidar.point_times(k)
-    cols, col_of = np.unique(ts, return_inverse=True)
-    M = (invert_pose(lidar_poses_at(seq, [t_ref])[0]) @ lidar_poses_at(seq, cols))[col_of]
-    return np.einsum("nij,nj->ni", M[:, :3, :3], P) + M[:, :3, 3]
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scans", type=int, default=20)
@@ -50,7 +39,7 @@ def main(argv=None) -> int:
 
     from odolib.deskew import deskew_scan
     from odolib.geometry import invert_pose
-    from odolib.lidar_odometry import lidar_poses_at
+    from odolib.lidar_odometry import exact_deskewed, lidar_poses_at
     from odolib.sim.sequences import load_sequence
 
     seq = load_sequence("campus-drive-skewed")
@@ -62,7 +51,7 @@ def main(argv=None) -> int:
         P, ts = L.points(k), L.point_times(k)
         T_prev, T_last = lidar_poses_at(seq, [t - 0.2, t - 0.1])
         delta = invert_pose(T_prev) @ T_last
-        ref_mid, ref_end = exact(seq, k, t), exact(seq, k, ts.max())
+        ref_mid, ref_end = exact_deskewed(seq, k, t), exact_deskewed(seq, k, ts.max())
         ours = deskew_scan(P, ts, delta, 0.1, t)
         theirs = kiss.preprocess(P, ts, delta)       # its twist spans the sweep's own time span
         err = lambda A, B: np.linalg.norm(A - B, axis=1)

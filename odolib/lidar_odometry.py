@@ -44,7 +44,7 @@ from .validation import as_points
 from .voxel_map import VoxelHashMap
 
 __all__ = ["LidarOdometryConfig", "LidarOdometry", "lidar_odometry", "crop_range", "kiss_icp_odometry",
-           "run_sequence", "lidar_poses_at", "METHODS"]
+           "run_sequence", "lidar_poses_at", "exact_deskewed", "METHODS"]
 
 
 @dataclass(frozen=True)
@@ -339,6 +339,17 @@ def run_sequence(name: str = "campus-drive", first: int = 0, end: int | None = N
         except OSError:
             pass
     return poses, gt, seconds
+
+
+def exact_deskewed(seq, k: int, t_ref: float) -> np.ndarray:
+    """(M,3) scan k of a skewed simulator sequence exactly in the sensor frame at ``t_ref``:
+    each point moved by ``T(t_ref)^-1 T(t_i)`` with the true pose of its own column's firing time
+    (the answer deskewing approximates)."""
+    L = seq.lidar
+    P, ts = L.points(k), L.point_times(k)
+    cols, col_of = np.unique(ts, return_inverse=True)
+    M = (invert_pose(lidar_poses_at(seq, [t_ref])[0]) @ lidar_poses_at(seq, cols))[col_of]
+    return np.einsum("nij,nj->ni", M[:, :3, :3], P) + M[:, :3, 3]
 
 
 def lidar_poses_at(seq, times) -> np.ndarray:

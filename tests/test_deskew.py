@@ -102,24 +102,12 @@ def skewed():
     return load_sequence("campus-drive-skewed")
 
 
-def _ideal(seq, k):
-    """Scan k's points in the sensor frame at its scan time, from the exact per-column poses."""
-    from odolib.lidar_odometry import lidar_poses_at
-
-    L = seq.lidar
-    P, ts = L.points(k), L.point_times(k)
-    u, inv = np.unique(ts, return_inverse=True)
-    M = invert_pose(lidar_poses_at(seq, [L.times[k]])[0]) @ lidar_poses_at(seq, u)
-    M = M[inv]
-    return P, ts, np.einsum("nij,nj->ni", M[:, :3, :3], P) + M[:, :3, 3]
-
-
 @pytest.mark.parametrize("k", [100, 200, 350])           # straight at 9 m/s, in a turn, after it
 def test_deskewing_undoes_the_simulated_distortion(skewed, k):
-    from odolib.lidar_odometry import lidar_poses_at
+    from odolib.lidar_odometry import exact_deskewed, lidar_poses_at
 
-    P, ts, ideal = _ideal(skewed, k)
     t = skewed.lidar.times[k]
+    P, ts, ideal = skewed.lidar.points(k), skewed.lidar.point_times(k), exact_deskewed(skewed, k, t)
     assert ts.min() == pytest.approx(t - 0.05, abs=1e-6) and ts.max() < t + 0.05
     G = lidar_poses_at(skewed, [t - 0.05, t + 0.05, t - 0.1, t])
     err = lambda Q: float(np.linalg.norm(Q - ideal, axis=1).mean())

@@ -268,6 +268,17 @@ def test_the_graded_reference_equals_an_independent_implementation():
     np.testing.assert_allclose(X, _independent_ekf(run.without_ground_truth(), run.pose0()), atol=1e-6)
 
 
+def _true_increments(run, t_c) -> np.ndarray:
+    """(N-1,3) true body increments [dx, dy, dtheta] between the times t_c of a simulated drive."""
+    truth = run.true_states(t_c)
+    inc = []
+    for a, b in zip(truth[:-1], truth[1:]):
+        c, s = np.cos(a[2]), np.sin(a[2])
+        d = b[:2] - a[:2]
+        inc.append([c * d[0] + s * d[1], -s * d[0] + c * d[1], b[2] - a[2]])
+    return np.array(inc)
+
+
 def test_heading_and_vo_updates_reduce_the_error():
     """Headings and relative increments from the ground truth (plus noise) pull a drifting
     dead reckoning back: with both, the heading error stays near the heading noise."""
@@ -277,13 +288,8 @@ def test_heading_and_vo_updates_reduce_the_error():
     t_h = run.wheels.t[::10]
     heads = HeadingStream(t_h, th[::10, 2] + rng.normal(0, np.radians(1.0), len(t_h)))
     t_c = run.wheels.t[::5]
-    truth = run.true_states(t_c)
-    inc = []
-    for a, b in zip(truth[:-1], truth[1:]):
-        c, s = np.cos(a[2]), np.sin(a[2])
-        d = b[:2] - a[:2]
-        inc.append([c * d[0] + s * d[1], -s * d[0] + c * d[1], b[2] - a[2]])
-    vo = RelativeStream(t_c, np.array(inc) + rng.normal(0, [0.01, 0.01, 0.002], (len(inc), 3)))
+    inc = _true_increments(run, t_c)
+    vo = RelativeStream(t_c, inc + rng.normal(0, [0.01, 0.01, 0.002], (len(inc), 3)))
     cfg = FusionConfig(gnss=False, heading_sigma=np.radians(1.0), vo_sigma=(0.01, 0.01, 0.002), gyro_bias=True)
     res = ekf_fusion(run, run.pose0(), cfg, headings=heads, vo=vo)
     dead = ekf_fusion(run, run.pose0(), FusionConfig(gnss=False))
@@ -340,13 +346,7 @@ def test_relative_increments_with_their_own_covariances():
     should) is followed sideways and ignored along x."""
     run = simulate_drive(31)
     t_c = run.wheels.t[::5]
-    truth = run.true_states(t_c)
-    inc = []
-    for a, b in zip(truth[:-1], truth[1:]):
-        c, s = np.cos(a[2]), np.sin(a[2])
-        d = b[:2] - a[:2]
-        inc.append([c * d[0] + s * d[1], -s * d[0] + c * d[1], b[2] - a[2]])
-    inc = np.array(inc)
+    inc = _true_increments(run, t_c)
     sig = (0.01, 0.01, 0.002)
     cfg = FusionConfig(gnss=False, vo_sigma=sig, vo_gate=None)      # no gate: the covariance alone decides
     fixed = ekf_fusion(run, run.pose0(), cfg, vo=RelativeStream(t_c, inc))

@@ -58,7 +58,8 @@ def tunnel_world(seed: int = 0, length: float = TUNNEL_LENGTH, width: float = 10
                 y = side * (hw + 6.0 + size[1] / 2 + rng.uniform(0.0, 6.0))
                 boxes.append(Box([x + size[0] / 2, y, size[2] / 2], size, yaw, "brick"))
                 x += size[0] + rng.uniform(3.0, 10.0)
-            for xp in np.arange(x0 + 3.0, x1, 15.0) + rng.uniform(-3.0, 3.0, len(np.arange(x0 + 3.0, x1, 15.0))):
+            poles = np.arange(x0 + 3.0, x1, 15.0)
+            for xp in poles + rng.uniform(-3.0, 3.0, len(poles)):
                 cylinders.append(Cylinder([xp, side * (hw + 2.5)], 0.12, 0.0, 6.0, "metal"))
                 if rng.random() < 0.5:
                     cylinders.append(Cylinder([xp + 6.0, side * (hw + 4.0)], 0.3, 0.0, 4.0, "bark"))
@@ -91,9 +92,8 @@ def tunnel_motion(world: World, length: float = TUNNEL_LENGTH, cruise_speed: flo
 def build_tunnel_drive(out_dir, frames: int | None = None, seed: int = 0) -> Path:
     """Generate ``tunnel-drive`` into out_dir: LiDAR scans (KITTI layout), their poses and the
     200 Hz ground truth. frames: keep the first N scans."""
-    from ..datasets.kitti import write_velodyne_bin
+    from ..datasets.kitti import write_kitti_sequence_metadata, write_velodyne_bin
     from ..geometry import invert_pose
-    from ..datasets.kitti import write_kitti_sequence_metadata
     from .lidar import Lidar, LidarConfig
     from .sequences import (CAR_LIDAR_AZIMUTH_STEPS, CAR_LIDAR_MOUNT, T_CAM0_LIDAR, _config_dict, _rng,
                             _write_ground_truth, _write_yaml)

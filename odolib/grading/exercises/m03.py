@@ -32,6 +32,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ... import geometry as g
+from ...alignment import umeyama
 from ...correspondences import nearest_neighbors
 from ...deskew import deskew_scan
 from ...icp import icp_point_to_plane, icp_point_to_point
@@ -1124,12 +1125,9 @@ def _ds_span(points, times, delta_T, dt, t_ref, end=False):
 
 
 def _ds_rigid(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, float]:
-    """The rigid motion T (4,4) with B ~ A R^T + t (Kabsch) and the largest residual [m]."""
-    ma, mb = A.mean(axis=0), B.mean(axis=0)
-    U, _, Vt = np.linalg.svd((B - mb).T @ (A - ma))
-    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-    T = g.se3(R, mb - R @ ma)
-    return T, float(np.abs(A @ R.T + T[:3, 3] - B).max())
+    """The rigid motion T (4,4) with B ~ A R^T + t (m02's Umeyama) and the largest residual [m]."""
+    R, t, _ = umeyama(A, B)
+    return g.se3(R, t), float(np.abs(A @ R.T + t - B).max())
 
 
 def _ds_other_time(got, exp, case) -> str | None:
