@@ -308,20 +308,28 @@ def run_sequence(name: str = "campus-drive", first: int = 0, end: int | None = N
     end = len(lidar) if end is None else int(end)
     if not 0 <= first < end <= len(lidar):
         raise ValueError(f"first, end: expected 0 <= first < end <= {len(lidar)}, got {first}, {end}")
-    if method == "kiss-icp-deskew":
-        gt = lidar_poses_at(seq, [lidar.point_times(i).max() for i in range(first, end)])
-    else:
-        gt = lidar.lidar_poses.poses[first:end]
-    gt = invert_pose(gt[0]) @ gt
     folder = sequence_path(name)
     stamp = (folder / ".odolib-sequence.json").read_text() if (folder / ".odolib-sequence.json").exists() else ""
     key = json.dumps([stamp, first, end, method, "lidar-odometry-1"])
     path = folder.parent / ".results" / f"{name}-{method}-{first}-{end}-{hashlib.sha1(key.encode()).hexdigest()[:12]}.npz"
+
+    def ground_truth(pose_times=None):
+        # the ground truth at the time the poses belong to (stored with a cached result)
+        if method == "kiss-icp-deskew":
+            if pose_times is None:
+                pose_times = np.array([lidar.point_times(i).max() for i in range(first, end)])
+            gt = lidar_poses_at(seq, pose_times)
+        else:
+            gt = lidar.lidar_poses.poses[first:end]
+        return invert_pose(gt[0]) @ gt, pose_times
+
     if cache and not refresh and path.is_file():
         data = np.load(path)
+        gt, _ = ground_truth(data["pose_times"] if "pose_times" in data.files else None)
         return data["poses"], gt, float(data["seconds_per_scan"])
     if not compute:
         return None
+    gt, pose_times = ground_truth()
     scans = (lidar.points(i) for i in range(first, end))
     stamps = (lidar.point_times(i) for i in range(first, end)) if deskew else None
     start = time.perf_counter()
@@ -334,7 +342,8 @@ def run_sequence(name: str = "campus-drive", first: int = 0, end: int | None = N
         try:
             path.parent.mkdir(exist_ok=True)
             tmp = path.with_name(path.stem + ".tmp.npz")
-            np.savez(tmp, poses=poses, seconds_per_scan=seconds)
+            extra = {} if pose_times is None else {"pose_times": pose_times}
+            np.savez(tmp, poses=poses, seconds_per_scan=seconds, **extra)
             tmp.replace(path)
         except OSError:
             pass
